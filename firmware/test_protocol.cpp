@@ -1,6 +1,6 @@
 // Host-side unit test of the protocol codec against the shared test vectors.
 //
-//   g++ -std=c++17 -Wall -Wextra -Werror firmware/test_protocol.cpp firmware/protocol.cpp
+//   g++ -std=c++17 -Wall -Wextra -Werror firmware/test_protocol.cpp firmware/imrac_exo/protocol.cpp
 //       -o /tmp/test_protocol && /tmp/test_protocol tests/vectors/protocol_vectors.json
 //
 // tests/test_protocol.py builds and runs this. Plain C++17, no Arduino headers. The JSON reader
@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "protocol.h"
+#include "imrac_exo/protocol.h"
 
 namespace {
 

@@ -358,7 +358,7 @@ def test_cpp_codec_against_vectors(tmp_path: Path) -> None:
     build = subprocess.run(
         [
             gxx, "-std=c++17", "-Wall", "-Wextra", "-Werror", "-O1",
-            str(FIRMWARE / "test_protocol.cpp"), str(FIRMWARE / "protocol.cpp"),
+            str(FIRMWARE / "test_protocol.cpp"), str(FIRMWARE / "imrac_exo" / "protocol.cpp"),
             "-o", str(exe),
         ],
         capture_output=True, text=True, check=False,
