@@ -32,6 +32,11 @@ FloatArray = NDArray[np.float64]
 __all__ = ["FirmwareModel"]
 
 
+def _us(t_s: float) -> int:
+    """Seconds -> whole microseconds (rounded: ``int(0.000249 * 1e6)`` is 248)."""
+    return round(t_s * 1e6)
+
+
 @dataclass
 class FirmwareModel:
     """The Arduino Mega firmware, minus the hardware.
@@ -44,6 +49,10 @@ class FirmwareModel:
         Encoder counts per joint revolution (after quadrature decoding).
     v_max : float
         Supply voltage a full duty delivers, V.
+    estop : bool
+        The e-stop input (True: pressed, or its wire broken).
+    count_offset : list of int
+        Added to every encoder's count: fault injection (an encoder glitch); zero normally.
 
     Examples
     --------
@@ -57,6 +66,7 @@ class FirmwareModel:
     counts_per_rev: int = 8192
     v_max: float = 12.0
     estop: bool = False
+    count_offset: list[int] = field(default_factory=lambda: [0] * NUM_MOTORS)
     _duty: tuple[int, ...] = field(default=(0,) * NUM_MOTORS, init=False)
     _direction: tuple[int, ...] = field(default=(0,) * NUM_MOTORS, init=False)
     _enabled: bool = field(default=False, init=False)
@@ -71,8 +81,12 @@ class FirmwareModel:
             raise ValueError(f"counts_per_rev must be positive, got {self.counts_per_rev!r}")
 
     def _faults(self, t_s: float) -> int:
+        # Integer microseconds, as the MCU counts: a float comparison of seconds would call
+        # a gap of exactly the watchdog time expired at some start times and fresh at others.
         f = 0
-        if self._last_command_s is None or t_s - self._last_command_s > self.watchdog_s:
+        if self._last_command_s is None or _us(t_s) - _us(self._last_command_s) > _us(
+            self.watchdog_s
+        ):
             f |= Fault.WATCHDOG
         if self.estop:
             f |= Fault.ESTOP
@@ -94,7 +108,7 @@ class FirmwareModel:
         """Encoder counts for joint angles (rad)."""
         q = 2.0 * math.pi / self.counts_per_rev
         a = np.asarray(angles_rad, dtype=float).reshape(NUM_MOTORS)
-        return tuple(int(v) for v in np.floor(a / q))
+        return tuple(int(v) + o for v, o in zip(np.floor(a / q), self.count_offset, strict=True))
 
     def receive(
         self, t_s: float, item: Packet | ProtocolError, angles_rad: ArrayLike
@@ -117,7 +131,7 @@ class FirmwareModel:
         self._ack_seq = item.seq
         duty, direction = self.applied(t_s)
         status = Status(
-            t_us=int(t_s * 1e6) % 2**32,
+            t_us=_us(t_s) % 2**32,
             ack_seq=self._ack_seq,
             faults=self._faults(t_s) | self._pending,
             counts=self.counts(angles_rad),  # type: ignore[arg-type]
