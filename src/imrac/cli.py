@@ -1,4 +1,5 @@
-"""Command line: ``imrac plants``, ``step``, ``tune``, ``reproduce``, ``demo``.
+"""Command line: ``imrac plants``, ``step``, ``tune``, ``reproduce``, ``experiment``, ``run``,
+``virtual-device``, ``relay``, ``sessions``, ``export``, ``demo``.
 
 Bad input ends with one line on stderr naming what is wrong and exit status 2; nothing is
 written and nothing is simulated past the first error.
@@ -19,6 +20,7 @@ import numpy as np
 
 from .adaptive import AdaptiveError
 from .cli_experiment import ExperimentUsageError, add_experiment_parser
+from .cli_runtime import RuntimeUsageError, add_runtime_parsers
 from .control import CONTROLLER_GAINS, ControllerError, make_controller, parse_gains
 from .experiments import ExperimentError
 from .metrics._json import json_value
@@ -395,7 +397,9 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``imrac`` argument parser."""
-    p = _Parser(prog="imrac", description=__doc__.splitlines()[0] if __doc__ else None)
+    p = _Parser(
+        prog="imrac", description="imrac: joint models, tuning, adaptive control, real-time runtime"
+    )
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     sp = sub.add_parser("plants", help="list the preset joint models with coefficients and poles")
@@ -451,6 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
     sr.set_defaults(func=_cmd_reproduce)
 
     add_experiment_parser(sub, _cmd_experiment)
+    add_runtime_parsers(sub)
 
     sd = sub.add_parser("demo", help="main job: presets, step table with the papers' gains, PNG")
     sd.add_argument("--out", default="demo-output", help="output directory for the PNG")
@@ -471,6 +476,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         SimulationError,
         TuningError,
         ExperimentUsageError,
+        RuntimeUsageError,
         ExperimentError,
         TrajectoryError,
         AdaptiveError,

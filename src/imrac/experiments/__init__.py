@@ -6,6 +6,7 @@ from ._gait import (
     ExperimentError,
     GaitExperiment,
     GaitResult,
+    joint_controllers,
     parse_controllers,
     run_gait_experiment,
 )
@@ -16,6 +17,7 @@ __all__ = [
     "ExperimentError",
     "GaitExperiment",
     "GaitResult",
+    "joint_controllers",
     "parse_controllers",
     "run_gait_experiment",
 ]

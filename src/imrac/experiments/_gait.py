@@ -54,6 +54,7 @@ __all__ = [
     "ExperimentError",
     "GaitExperiment",
     "GaitResult",
+    "joint_controllers",
     "parse_controllers",
     "run_gait_experiment",
 ]
@@ -325,6 +326,53 @@ def _disturbance(cfg: GaitExperiment, n: int) -> FloatArray | None:
     return tau
 
 
+def joint_controllers(
+    cfg: GaitExperiment, name: str
+) -> tuple[list[Any], dict[str, dict[str, float]], list[str]]:
+    """The controllers ``name`` uses on the hip and the knee under the settings ``cfg``.
+
+    The same objects drive the simulated walk (:func:`run_gait_experiment`) and the real-time
+    loop (:mod:`imrac.runtime`); their state is explicit, so one object serves both legs.
+
+    Returns
+    -------
+    controllers : list
+        ``[hip, knee]``, each with an explicit-state ``step`` at period ``cfg.dt``.
+    initial_gains : dict
+        ``{joint: {gain: value}}`` actually used.
+    kinds : list of str
+        ``"pd"`` or ``"pid"`` per joint (the gain layout).
+
+    Examples
+    --------
+    >>> ctrls, gains, kinds = joint_controllers(GaitExperiment(), "imrac")
+    >>> kinds, sorted(gains["hip"])
+    (['pd', 'pd'], ['K', 'Lambda'])
+    """
+    if name not in CONTROLLERS:
+        raise ExperimentError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+    models = preset_family(cfg.family)
+    inits = cfg.initial_gains or PAPER_INITIAL_GAINS[cfg.family]
+    rates = cfg.rates or {j: DEFAULT_RATES[cfg.family] for j in JOINTS}
+    for j in JOINTS:
+        if j not in inits or j not in rates:
+            raise ExperimentError(f"initial gains and rates are needed for the {j}")
+    parts: list[Any] = []
+    kinds: list[str] = []
+    used: dict[str, dict[str, float]] = {}
+    for j in JOINTS:
+        try:
+            c, g0, kind = _joint_controller(
+                name, cfg.family, models[j], tuple(inits[j]), tuple(rates[j]), cfg
+            )
+        except AdaptiveError as exc:
+            raise ExperimentError(f"{name}, {j}: {exc}") from None
+        parts.append(c)
+        kinds.append(kind)
+        used[j] = g0
+    return parts, used, kinds
+
+
 def run_gait_experiment(cfg: GaitExperiment | None = None) -> GaitResult:
     """Run every requested controller on the same walk and summarise (2023 Table 6 layout).
 
@@ -345,11 +393,6 @@ def run_gait_experiment(cfg: GaitExperiment | None = None) -> GaitResult:
     elif abs(ref.dt - cfg.dt) > 1e-12:
         raise ExperimentError("the reference is sampled at a different period than the loop")
     n = ref.n_samples
-    inits = cfg.initial_gains or PAPER_INITIAL_GAINS[cfg.family]
-    rates = cfg.rates or {j: DEFAULT_RATES[cfg.family] for j in JOINTS}
-    for j in JOINTS:
-        if j not in inits or j not in rates:
-            raise ExperimentError(f"initial gains and rates are needed for the {j}")
     stepper: PlantStepper
     if cfg.truth == "linear":
         stepper = LinearJoints([models["hip"], models["knee"]], cfg.dt)
@@ -372,19 +415,7 @@ def run_gait_experiment(cfg: GaitExperiment | None = None) -> GaitResult:
     used: dict[str, dict[str, dict[str, float]]] = {}
     diverged: list[str] = []
     for name in cfg.controllers:
-        parts = []
-        kinds = []
-        used[name] = {}
-        for j in JOINTS:
-            try:
-                c, g0, kind = _joint_controller(
-                    name, cfg.family, models[j], tuple(inits[j]), tuple(rates[j]), cfg
-                )
-            except AdaptiveError as exc:
-                raise ExperimentError(f"{name}, {j}: {exc}") from None
-            parts.append(c)
-            kinds.append(kind)
-            used[name][j] = g0
+        parts, used[name], kinds = joint_controllers(cfg, name)
         # Same seed for every controller: each one meets the same noise and disturbance.
         run_rng = None if rng is None else np.random.default_rng([cfg.seed, 0])
         with np.errstate(over="ignore", invalid="ignore"):

@@ -10,8 +10,8 @@ A frame on the wire is ``COBS(version | type | seq | payload | crc16) 0x00``:
 
 Host → MCU: :class:`Command` (duty and direction per motor, enable flag) and :class:`Heartbeat`.
 MCU → host: :class:`Status` (timestamp, encoder counts, fault flags, applied command). The
-layout is specified in ``docs/protocol.md``; ``firmware/imrac_exo/protocol.cpp`` is the C++ twin of this
-module, and both are checked against ``tests/vectors/protocol_vectors.json``.
+layout is specified in ``docs/protocol.md``; ``firmware/imrac_exo/protocol.cpp`` is the C++
+twin of this module, and both are checked against ``tests/vectors/protocol_vectors.json``.
 
 Examples
 --------

@@ -55,6 +55,8 @@ class VirtualExoskeleton:
         self._out = bytearray()
         self._seq = 0
         self.t = 0.0
+        # Compile the leg's kernels now, not during the first control period.
+        self._stepper.step(self._x.copy(), np.zeros((1, 4)))
 
     @property
     def angles_rad(self) -> FloatArray:

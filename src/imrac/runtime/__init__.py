@@ -1,5 +1,7 @@
-"""Real-time side: the safety layer (the loop and session recording follow)."""
+"""Real-time runtime: the safety layer (:mod:`imrac.runtime.safety`) and the fixed-rate
+control loop that drives a :class:`~imrac.hw.Device` with the simulation's controllers
+(:mod:`imrac.runtime.loop`)."""
 
-from .safety import Fault, SafetyConfig, SafetyDecision, SafetyLayer
+from .safety import Fault, SafetyConfig, SafetyDecision, SafetyEvent, SafetyLayer, Warning_
 
-__all__ = ["Fault", "SafetyConfig", "SafetyDecision", "SafetyLayer"]
+__all__ = ["Fault", "SafetyConfig", "SafetyDecision", "SafetyEvent", "SafetyLayer", "Warning_"]

@@ -4,12 +4,19 @@ It sits between the controller and the device (virtual or real) and decides, eve
 the voltage that may actually be applied:
 
 * any fault latches the output at 0 V until :meth:`SafetyLayer.reset` (a person is wearing the
-  exoskeleton: after a fault nothing moves until a human clears it);
-* faults: emergency stop, a non-finite command or measurement, a joint outside its range of
-  motion (beyond a margin), a stale measurement (no fresh sample within the watchdog time),
-  and a joint moving faster than the speed limit;
-* without a fault: the command is clamped to ``±v_max``, and a joint at a range-of-motion
-  limit is not driven further out (the component pushing outward is cut to 0 V).
+  exoskeleton: after a fault nothing moves until a human clears it); every fault and warning
+  is logged with its time and cause (:attr:`SafetyLayer.events`);
+* faults: emergency stop (a command, a signal, or the MCU's e-stop input), a non-finite
+  command or measurement, a joint beyond its hard limit (range of motion + margin) or beyond
+  its soft limit (the range of motion) for longer than ``soft_limit_s``, a stale measurement
+  (no fresh sample within the watchdog time: the link timeout), a joint moving faster than the
+  speed limit, an adaptive gain that is not finite or leaves its bounds, and a fault reported
+  by the MCU (its watchdog, over-current);
+* the tiers of the range of motion: inside, nothing; beyond the soft limit, a
+  ``SOFT_LIMIT`` warning and the push outward cut to 0 V; still there after ``soft_limit_s``,
+  or beyond the hard limit at all, a fault;
+* without a fault: the command is clamped to ``±v_max`` and its rate of change to
+  ``slew_v_per_s``.
 """
 
 from __future__ import annotations
@@ -35,7 +42,35 @@ class Fault(enum.IntFlag):
     NON_FINITE = 2
     RANGE_OF_MOTION = 4
     STALE_MEASUREMENT = 8
+    """No fresh measurement within the watchdog time (the link timeout)."""
     OVERSPEED = 16
+    GAIN_BOUND = 32
+    """An adaptive gain not finite or outside ``±max_gain``."""
+    MCU = 64
+    """The microcontroller reported a fault (its watchdog, over-current)."""
+    LINK = 128
+    """The link to the device is gone (closed port, reset connection)."""
+
+
+class Warning_(enum.IntFlag):
+    """Non-latching conditions reported with a decision."""
+
+    NONE = 0
+    SOFT_LIMIT = 1
+    """A joint beyond its range of motion (outward push cut; a fault after ``soft_limit_s``)."""
+    SLEW = 2
+    """The command changed faster than ``slew_v_per_s`` and was rate-limited."""
+
+
+@dataclass(frozen=True)
+class SafetyEvent:
+    """A logged fault or warning: when (s, the loop's clock), which bits, and why."""
+
+    t_s: float
+    kind: str
+    """``"fault"`` or ``"warning"``."""
+    flags: int
+    cause: str
 
 
 @dataclass(frozen=True)
@@ -47,24 +82,36 @@ class SafetyConfig:
     limits : RangeOfMotion
         Per-joint range of motion (hip, knee), rad.  Joints are ordered hip, knee per leg.
     margin_rad : float
-        How far beyond a limit a joint may be found before it is a fault (at the limit itself
-        the outward command is cut without a fault).
+        Hard limit = soft limit (the range of motion) + this margin, rad.  Beyond the hard
+        limit is an immediate fault.
+    soft_limit_s : float
+        Longest time a joint may stay beyond its soft limit before it is a fault, s.
     v_max : float
         Voltage clamp, V (12 V: the papers' supply).
+    slew_v_per_s : float
+        Largest rate of change of the applied voltage, V/s (default: 0 to 12 V in 1 ms).
     max_speed_rad_s : float
         Joint speed above which the layer faults (estimated from consecutive samples).
     watchdog_s : float
-        Longest allowed time without a fresh measurement.
+        Longest allowed time without a fresh measurement (the link timeout).
+    max_gain : float
+        Bound on the magnitude of every adaptive gain.
     """
 
     limits: RangeOfMotion = DEFAULT_RANGE_OF_MOTION
     margin_rad: float = 0.05
+    soft_limit_s: float = 0.25
     v_max: float = 12.0
+    slew_v_per_s: float = 12_000.0
     max_speed_rad_s: float = 10.0
     watchdog_s: float = 0.05
+    max_gain: float = 1_000.0
 
     def __post_init__(self) -> None:
-        for name in ("margin_rad", "v_max", "max_speed_rad_s", "watchdog_s"):
+        for name in (
+            "margin_rad", "soft_limit_s", "v_max", "slew_v_per_s", "max_speed_rad_s",
+            "watchdog_s", "max_gain",
+        ):  # fmt: skip
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
@@ -78,6 +125,7 @@ class SafetyDecision:
     faults: Fault
     limited: NDArray[np.bool_]
     """Joints whose outward command was cut at a range-of-motion limit."""
+    warnings: Warning_ = Warning_.NONE
 
     @property
     def safe_state(self) -> bool:
@@ -95,13 +143,23 @@ class SafetyLayer:
     >>> d = layer.check(0.0, [20.0, -3.0], [0.1, 0.2])
     >>> d.voltage.tolist(), d.faults == Fault.NONE
     ([12.0, -3.0], True)
+    >>> layer.estop(0.001, "button")
+    >>> layer.check(0.001, [1.0, 1.0], [0.1, 0.2]).voltage.tolist()
+    [0.0, 0.0]
+    >>> [(e.kind, e.cause) for e in layer.events]
+    [('fault', 'emergency stop: button')]
     """
 
     n_joints: int
     config: SafetyConfig = field(default_factory=SafetyConfig)
+    events: list[SafetyEvent] = field(default_factory=list, init=False)
     _latched: Fault = field(default=Fault.NONE, init=False)
     _last_t: float | None = field(default=None, init=False)
     _last_angle: FloatArray | None = field(default=None, init=False)
+    _last_tm: float | None = field(default=None, init=False)
+    _last_v: FloatArray | None = field(default=None, init=False)
+    _soft_since: FloatArray | None = field(default=None, init=False)
+    _warned: Warning_ = field(default=Warning_.NONE, init=False)
 
     def __post_init__(self) -> None:
         if self.n_joints < 1:
@@ -114,66 +172,180 @@ class SafetyLayer:
             highs.append(hi)
         self._lo = np.array(lows)
         self._hi = np.array(highs)
+        self._soft_since = np.full(self.n_joints, np.nan)
+        self._last_v = np.zeros(self.n_joints)
 
     @property
     def faults(self) -> Fault:
         """Latched faults."""
         return self._latched
 
-    def estop(self) -> None:
-        """Emergency stop: latch the safe state now."""
-        self._latched |= Fault.ESTOP
+    @property
+    def soft_limits_rad(self) -> tuple[FloatArray, FloatArray]:
+        """(lower, upper) soft limit per joint, rad (the range of motion)."""
+        return self._lo.copy(), self._hi.copy()
+
+    def fault(self, t: float, flags: Fault, cause: str) -> None:
+        """Latch ``flags`` now, logging ``cause`` (used by the runtime for link and MCU faults)."""
+        new = Fault(flags) & ~self._latched
+        self._latched |= flags
+        if new:
+            self.events.append(SafetyEvent(float(t), "fault", int(new), cause))
+
+    def estop(self, t: float = float("nan"), source: str = "command") -> None:
+        """Emergency stop: latch the safe state now (``source``: command, signal, MCU input)."""
+        self.fault(t, Fault.ESTOP, f"emergency stop: {source}")
 
     def reset(self) -> None:
         """Clear latched faults (a deliberate human action)."""
         self._latched = Fault.NONE
         self._last_t = None
+        self._last_tm = None
         self._last_angle = None
+        self._last_v = np.zeros(self.n_joints)
+        self._soft_since = np.full(self.n_joints, np.nan)
+        self._warned = Warning_.NONE
 
-    def check(self, t: float, command_v: ArrayLike, angle_rad: ArrayLike) -> SafetyDecision:
+    def _warn(self, t: float, flags: Warning_, cause: str) -> None:
+        # Log a warning when it starts, not every period it lasts.
+        if flags & ~self._warned:
+            self.events.append(SafetyEvent(float(t), "warning", int(flags), cause))
+
+    def check_gains(self, t: float, gains: dict[str, ArrayLike]) -> Fault:
+        """Fault unless every adaptive gain is finite and within ``±max_gain``."""
+        for name, value in gains.items():
+            g = np.asarray(value, dtype=float)
+            if not np.all(np.isfinite(g)):
+                self.fault(t, Fault.GAIN_BOUND, f"adaptive gain {name} is not finite")
+            elif np.any(np.abs(g) > self.config.max_gain):
+                worst = float(g.flat[int(np.argmax(np.abs(g)))])
+                self.fault(
+                    t,
+                    Fault.GAIN_BOUND,
+                    f"adaptive gain {name} = {worst:.4g} beyond ±{self.config.max_gain:g}",
+                )
+        return self._latched
+
+    def check(
+        self,
+        t: float,
+        command_v: ArrayLike,
+        angle_rad: ArrayLike,
+        measured_at: float | None = None,
+    ) -> SafetyDecision:
         """Voltage that may be applied at time ``t`` (s) for the controller's ``command_v``.
 
         Parameters
         ----------
         t : float
-            Time of the measurement, s (monotonic).
+            Time of this decision, s (monotonic; the loop's clock).
         command_v : array_like (n_joints,)
             Controller output, V.
         angle_rad : array_like (n_joints,)
             Measured joint angles, rad.
+        measured_at : float, optional
+            When the angles were sampled, s, on the sensor's own clock (the MCU timestamp).
+            Joint speed is estimated on this clock: a late loop period reads samples
+            whose host arrival times are microseconds apart but whose sampling times are
+            milliseconds apart.  Default ``t``.
         """
         u = np.asarray(command_v, dtype=float).reshape(-1)
         q = np.asarray(angle_rad, dtype=float).reshape(-1)
         if u.size != self.n_joints or q.size != self.n_joints:
             raise ValueError(f"expected {self.n_joints} commands and angles")
         cfg = self.config
-        new = Fault.NONE
+        warn = Warning_.NONE
+        prev_t = self._last_t
         if not (np.all(np.isfinite(u)) and np.all(np.isfinite(q)) and np.isfinite(t)):
-            new |= Fault.NON_FINITE
+            what = "time" if not np.isfinite(t) else "measurement" if not np.all(
+                np.isfinite(q)) else "command"  # fmt: skip
+            self.fault(t, Fault.NON_FINITE, f"non-finite {what}")
         else:
-            if np.any(q < self._lo - cfg.margin_rad) or np.any(q > self._hi + cfg.margin_rad):
-                new |= Fault.RANGE_OF_MOTION
-            if self._last_t is not None and self._last_angle is not None:
+            hard = (q < self._lo - cfg.margin_rad) | (q > self._hi + cfg.margin_rad)
+            if np.any(hard):
+                j = int(np.argmax(hard))
+                self.fault(
+                    t,
+                    Fault.RANGE_OF_MOTION,
+                    f"joint {j} at {q[j]:.3f} rad beyond its hard limit "
+                    f"[{self._lo[j] - cfg.margin_rad:.3f}, {self._hi[j] + cfg.margin_rad:.3f}]",
+                )
+            soft = (q < self._lo) | (q > self._hi)
+            assert self._soft_since is not None
+            self._soft_since = np.where(
+                soft, np.where(np.isnan(self._soft_since), t, self._soft_since), np.nan
+            )
+            if np.any(soft):
+                warn |= Warning_.SOFT_LIMIT
+                j = int(np.argmax(soft))
+                self._warn(
+                    t, Warning_.SOFT_LIMIT, f"joint {j} at {q[j]:.3f} rad beyond its soft limit"
+                )
+                overdue = soft & (t - self._soft_since > cfg.soft_limit_s)
+                if np.any(overdue):
+                    j = int(np.argmax(overdue))
+                    self.fault(
+                        t,
+                        Fault.RANGE_OF_MOTION,
+                        f"joint {j} beyond its soft limit for more than {cfg.soft_limit_s:g} s",
+                    )
+            tm = t if measured_at is None else float(measured_at)
+            if self._last_t is not None:
                 gap = t - self._last_t
                 if gap > cfg.watchdog_s or gap <= 0:
-                    new |= Fault.STALE_MEASUREMENT
-                elif np.any(np.abs(q - self._last_angle) / gap > cfg.max_speed_rad_s):
-                    new |= Fault.OVERSPEED
+                    self.fault(
+                        t, Fault.STALE_MEASUREMENT, f"no fresh measurement for {gap * 1e3:.1f} ms"
+                    )
+            if self._last_tm is not None and self._last_angle is not None:
+                dtm = tm - self._last_tm
+                if dtm > 0:
+                    speed = np.abs(q - self._last_angle) / dtm
+                    if np.any(speed > cfg.max_speed_rad_s):
+                        j = int(np.argmax(speed))
+                        self.fault(
+                            t,
+                            Fault.OVERSPEED,
+                            f"joint {j} at {speed[j]:.1f} rad/s beyond {cfg.max_speed_rad_s:g}",
+                        )
             self._last_t = t
-            self._last_angle = q.copy()
-        self._latched |= new
+            if self._last_tm is None or tm > self._last_tm:
+                self._last_tm = tm
+                self._last_angle = q.copy()
         zero = np.zeros(self.n_joints)
+        no = np.zeros(self.n_joints, dtype=bool)
         if self._latched != Fault.NONE:
-            return SafetyDecision(zero, self._latched, np.zeros(self.n_joints, dtype=bool))
+            self._last_v = zero
+            self._warned = warn
+            return SafetyDecision(zero, self._latched, no, warn)
         v = np.clip(u, -cfg.v_max, cfg.v_max)
-        # At a limit, cut the push outward (positive voltage flexes: raises the angle).
+        # Beyond a soft limit, cut the push outward (positive voltage flexes: raises the angle).
         outward = ((q >= self._hi) & (v > 0)) | ((q <= self._lo) & (v < 0))
         v = np.where(outward, 0.0, v)
-        return SafetyDecision(v, Fault.NONE, outward)
+        assert self._last_v is not None
+        # The first sample after a reset has no previous time: it may rise by one millisecond's
+        # worth of slew from 0 V.
+        gap = 1e-3 if prev_t is None or not np.isfinite(prev_t) else max(t - prev_t, 0.0)
+        dv = cfg.slew_v_per_s * gap
+        step = v - self._last_v
+        if np.any(np.abs(step) > dv):
+            warn |= Warning_.SLEW
+            v = self._last_v + np.clip(step, -dv, dv)
+        self._last_v = v
+        self._warned = warn
+        return SafetyDecision(v, Fault.NONE, outward, warn)
 
     def check_timeout(self, t: float) -> SafetyDecision:
         """Called when no measurement arrived: faults once the watchdog time has passed."""
         if self._last_t is not None and t - self._last_t > self.config.watchdog_s:
-            self._latched |= Fault.STALE_MEASUREMENT
+            self.fault(
+                t,
+                Fault.STALE_MEASUREMENT,
+                f"no measurement for {(t - self._last_t) * 1e3:.1f} ms (link timeout)",
+            )
         zero = np.zeros(self.n_joints)
+        if self._latched == Fault.NONE and self._last_v is not None:
+            # Hold the last safe output while within the timeout (the MCU holds it anyway).
+            return SafetyDecision(
+                self._last_v.copy(), Fault.NONE, np.zeros(self.n_joints, dtype=bool)
+            )
         return SafetyDecision(zero, self._latched, np.zeros(self.n_joints, dtype=bool))

@@ -152,6 +152,7 @@ def gait_reference(
     amplitude: float = 1.0,
     offset_rad: tuple[float, float] = (0.0, 0.0),
     ramp_s: float | None = None,
+    phase_s: float = 0.0,
     duration_s: float = 78.0,
     dt: float = 1e-3,
     limits: RangeOfMotion = DEFAULT_RANGE_OF_MOTION,
@@ -186,6 +187,9 @@ def gait_reference(
         quintic smoothstep ``10x³ − 15x⁴ + 6x⁵`` of ``x = t / ramp_s``, so the reference starts
         from standing (zero angle, velocity and acceleration) and joins the periodic gait with
         continuous angle, velocity and acceleration.  The gait clock runs during the ramp.
+    phase_s : float
+        Time shift of the gait clock, s: ``φ = ((t + phase_s) / stride_s) mod 1``.  The other
+        leg walks half a stride apart (``phase_s = stride_s / 2``).
     duration_s : float
         Length in s; ``K = round(duration_s / dt)`` samples at ``0, dt, …, (K−1) dt``.
         Default 78 s, the 2023 walking experiment.
@@ -230,7 +234,10 @@ def gait_reference(
     ramp = stride if ramp_s is None else _non_negative("ramp_s", ramp_s)
 
     t = np.arange(_n_samples(duration, period), dtype=np.float64) * period
-    phase = np.mod(t / stride, 1.0)
+    shift = float(phase_s)
+    if not np.isfinite(shift):
+        raise TrajectoryError(f"phase_s must be finite, got {phase_s!r}")
+    phase = np.mod((t + shift) / stride, 1.0)
     hip_spline, knee_spline = _periodic_splines(gait)
     pairs = []
     for spline, off in ((hip_spline, off_h), (knee_spline, off_k)):
@@ -240,5 +247,6 @@ def gait_reference(
     description = (
         f"Schwartz 2008 {gait.speed_class} mean gait, stride {stride:g} s, "
         f"amplitude {amp:g}, offset ({off_h:g}, {off_k:g}) rad, ramp {ramp:g} s"
+        + (f", phase {shift:g} s" if shift else "")
     )
     return _finish(t, pairs[0], pairs[1], ramp, period, limits, description)

@@ -1,0 +1,471 @@
+"""``imrac run``, ``virtual-device``, ``relay``, ``sessions``, ``export`` (CLI adapters).
+
+Everything that can move a motor is validated before the device is opened: a bad flag
+ends with one line and exit status 2 and no frame is ever sent.  A run that ends on a fault
+exits with status 3.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import threading
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+
+from .metrics._json import json_value
+
+__all__ = ["EXIT_FAULT", "RuntimeUsageError", "add_runtime_parsers"]
+
+EXIT_FAULT = 3
+
+
+class RuntimeUsageError(Exception):
+    """Bad runtime input (one line, exit 2)."""
+
+
+def _number(
+    name: str, lo: float | None = None, hi: float | None = None, strict: bool = True
+) -> Any:
+    def conv(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if lo is not None and (v <= lo if strict else v < lo):
+            raise argparse.ArgumentTypeError(
+                f"{name} must be {'>' if strict else '>='} {lo:g}, got {text!r}"
+            )
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"{name} must be <= {hi:g}, got {text!r}")
+        return v
+
+    return conv
+
+
+def _host_port(flag: str, text: str) -> tuple[str, int]:
+    host, colon, port_s = text.rpartition(":")
+    if not colon or not host:
+        raise RuntimeUsageError(f"{flag} must be HOST:PORT, got {text!r}")
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise RuntimeUsageError(f"{flag}: port {port_s!r} is not an integer") from None
+    if not 0 <= port < 65536:
+        raise RuntimeUsageError(f"{flag}: port must be in 0..65535, got {port}")
+    return host.strip("[]"), port
+
+
+def _gains(text: str, n: int) -> dict[str, tuple[float, ...]]:
+    """``hip=5.3,19.9;knee=2.7,8.9`` -> per-joint initial gains."""
+    out: dict[str, tuple[float, ...]] = {}
+    for part in (p for p in text.split(";") if p.strip()):
+        joint, eq, vals = part.partition("=")
+        j = joint.strip().lower()
+        if not eq or j not in ("hip", "knee"):
+            raise RuntimeUsageError(f"--gains: expected hip=..;knee=.., got {part!r}")
+        try:
+            values = tuple(float(v) for v in vals.split(","))
+        except ValueError:
+            raise RuntimeUsageError(f"--gains {part!r}: values must be numbers") from None
+        if len(values) != n or not all(math.isfinite(v) for v in values):
+            raise RuntimeUsageError(f"--gains {part!r}: {n} finite values expected")
+        out[j] = values
+    if set(out) != {"hip", "knee"}:
+        raise RuntimeUsageError("--gains needs values for both hip and knee")
+    return out
+
+
+# --------------------------------------------------------------------------- imrac run
+
+
+def _build_run(args: argparse.Namespace) -> dict[str, Any]:
+    """Everything the run needs, validated, before any device is opened."""
+    from .control import PerJoint
+    from .experiments import CONTROLLERS, ExperimentError, GaitExperiment, joint_controllers
+    from .experiments._gait import PAPER_INITIAL_GAINS
+    from .hw.device import DeviceSpecError, parse_device_spec
+    from .runtime.safety import SafetyConfig
+    from .trajectories import TrajectoryError, gait_reference, load_trajectory_csv
+
+    try:
+        kind, opts = parse_device_spec(args.device)
+    except DeviceSpecError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    family = str(opts["family"]) if kind == "virtual" else args.family
+    if args.family and kind == "virtual" and args.family != family and ":" in args.device:
+        raise RuntimeUsageError(f"--family {args.family} contradicts --device {args.device}")
+    family = args.family or family
+    if family not in PAPER_INITIAL_GAINS:
+        raise RuntimeUsageError(f"--family must be amiri2023 or amiri2019, got {family!r}")
+    if args.controller not in CONTROLLERS:
+        raise RuntimeUsageError(
+            f"--controller must be one of {', '.join(CONTROLLERS)}, got {args.controller!r}"
+        )
+    dt = 1.0 / args.rate
+    duration = args.duration
+    if round(duration / dt) < 1:
+        raise RuntimeUsageError("--duration is shorter than one control period")
+    if round(duration / dt) > 24 * 3600 * args.rate:
+        raise RuntimeUsageError("--duration longer than 24 h")
+    n_gains = len(PAPER_INITIAL_GAINS[family]["hip"])
+    init = _gains(args.gains, n_gains) if args.gains else None
+    try:
+        cfg = GaitExperiment(
+            family=family, controllers=(args.controller,), dt=dt, stride_s=args.stride,
+            amplitude=args.amplitude, duration_s=duration, initial_gains=init,
+        )  # fmt: skip
+        ctrls, used, _ = joint_controllers(cfg, args.controller)
+    except ExperimentError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    safety_cfg = SafetyConfig(
+        max_speed_rad_s=args.max_speed, watchdog_s=args.link_timeout_ms * 1e-3
+    )
+    try:
+        if args.trajectory == "gait":
+            left = gait_reference(
+                stride_s=args.stride, amplitude=args.amplitude, duration_s=duration, dt=dt,
+                limits=safety_cfg.limits,
+            )  # fmt: skip
+            # The other leg walks half a stride apart.
+            right = gait_reference(
+                stride_s=args.stride, amplitude=args.amplitude, duration_s=duration, dt=dt,
+                phase_s=args.stride / 2, limits=safety_cfg.limits,
+            )  # fmt: skip
+            description = left.description + "; right leg half a stride later"
+        else:
+            path = Path(args.trajectory)
+            if not path.is_file():
+                raise RuntimeUsageError(
+                    f"--trajectory must be 'gait' or a CSV file; {path} is not a readable file"
+                )
+            try:
+                text = path.read_text(encoding="utf-8-sig")
+            except (OSError, UnicodeDecodeError) as exc:
+                raise RuntimeUsageError(f"cannot read --trajectory {path}: {exc}") from None
+            left = load_trajectory_csv(text, dt=dt, duration_s=duration, ramp_s=args.stride,
+                                       limits=safety_cfg.limits)  # fmt: skip
+            right = left
+            description = f"{path.name} (both legs), start-up ramp {args.stride:g} s"
+    except TrajectoryError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    ref = np.column_stack([left.angles_rad, right.angles_rad])
+    if args.record is not None:
+        rec = str(args.record)
+        if "://" not in rec:
+            parent = Path(rec).parent
+            if not parent.is_dir():
+                raise RuntimeUsageError(f"--record: directory {parent} does not exist")
+            if Path(rec).is_dir():
+                raise RuntimeUsageError(f"--record {rec} is a directory")
+    return {
+        "kind": kind,
+        "family": family,
+        "controller": PerJoint([ctrls[0], ctrls[1], ctrls[0], ctrls[1]]),
+        "initial_gains": used,
+        "reference": ref,
+        "trajectory": description,
+        "safety": safety_cfg,
+    }
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .hw.device import open_device
+    from .hw.transport import LinkError
+    from .runtime.loop import LoopConfig, gain_names, run_realtime
+    from .runtime.safety import SafetyLayer
+    from .store import SessionRecorder, StoreError
+
+    if args.counts_per_rev <= 0:
+        raise RuntimeUsageError(f"--counts-per-rev must be positive, got {args.counts_per_rev}")
+    plan = _build_run(args)
+    safety = SafetyLayer(4, plan["safety"])
+    recorder = None
+    if args.record is not None:
+        meta = {
+            "device": args.device,
+            "controller": args.controller,
+            "family": plan["family"],
+            "rate_hz": args.rate,
+            "planned_duration_s": args.duration,
+            "trajectory": plan["trajectory"],
+            "patient_id": args.patient_id,
+            "settings": {
+                "stride_s": args.stride,
+                "amplitude": args.amplitude,
+                "initial_gains": plan["initial_gains"],
+                "max_speed_rad_s": args.max_speed,
+                "link_timeout_ms": args.link_timeout_ms,
+            },
+        }
+        try:
+            recorder = SessionRecorder(str(args.record), meta)
+        except StoreError as exc:
+            raise RuntimeUsageError(str(exc)) from None
+    try:
+        device = open_device(args.device, counts_per_rev=args.counts_per_rev)
+    except LinkError as exc:
+        if recorder is not None:
+            recorder.close("no_device", {"error": str(exc)})
+        raise RuntimeUsageError(str(exc)) from None
+    stop = threading.Event()
+    estop = threading.Event()
+
+    def on_stop(signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    def on_estop(signum: int, _frame: FrameType | None) -> None:
+        estop.set()
+
+    old = {
+        s: signal.signal(s, h)
+        for s, h in (
+            (signal.SIGINT, on_stop),
+            (signal.SIGTERM, on_stop),
+            (signal.SIGUSR1, on_estop),
+        )
+    }
+    try:
+        if recorder is not None:
+            recorder.set_gain_names(gain_names(plan["controller"]))
+            recorder.mark_start()
+        report = run_realtime(
+            device, plan["controller"], plan["reference"], safety,
+            LoopConfig(rate_hz=args.rate), recorder=recorder, stop=stop, estop=estop,
+        )  # fmt: skip
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        device.close()
+    out = report.to_dict()
+    out["controller"] = args.controller
+    out["family"] = plan["family"]
+    out["initial_gains"] = plan["initial_gains"]
+    out["trajectory"] = plan["trajectory"]
+    if recorder is not None:
+        recorder.close(report.final_state, out)
+        out["session_id"] = recorder.session_id
+        out["record"] = str(args.record)
+    if args.json:
+        print(json.dumps(json_value(out), indent=2))
+    else:
+        pe = report.period_error_us
+        print(
+            f"{report.final_state}: {report.samples} periods at {args.rate:g} Hz on "
+            f"{report.device}; period error p50 {pe['p50']:.0f} µs, p99 {pe['p99']:.0f} µs, "
+            f"max {pe['max']:.0f} µs; missed deadlines {report.missed_deadlines}"
+        )
+        lat = report.latency_us
+        print(f"round trip p50 {lat['p50']:.0f} µs, p99 {lat['p99']:.0f} µs")
+        for j in ("hip", "knee"):
+            t = report.tracking[j]
+            print(f"{j:<5} ME {t['me']:.4f}  AE {t['ae']:.4f}  RMS {t['rms']:.4f} rad")
+        for f in report.faults:
+            print(f"fault at {f['t_s']:.3f} s: {f['cause']}")
+        if recorder is not None:
+            print(f"recorded session {recorder.session_id} in {args.record}")
+    return EXIT_FAULT if report.final_state in ("fault", "no_device") else 0
+
+
+# ------------------------------------------------------------- imrac virtual-device
+
+
+def _cmd_virtual_device(args: argparse.Namespace) -> int:
+    from .hw.firmware_model import FirmwareModel
+    from .hw.serve import FaultInjection, PtyDevice, open_pty
+    from .hw.virtual import VirtualExoskeleton
+
+    if not args.pty:
+        raise RuntimeUsageError("virtual-device needs --pty (the only transport it serves)")
+    try:
+        faults = FaultInjection(
+            corrupt_prob=args.corrupt, drop_prob=args.drop, delay_s=args.delay_ms * 1e-3,
+            glitch_at_s=args.glitch_at, estop_at_s=args.estop_at, vanish_at_s=args.vanish_at,
+            mute_at_s=args.mute_at, seed=args.seed,
+        )  # fmt: skip
+        firmware = FirmwareModel(
+            watchdog_s=args.watchdog_ms * 1e-3, counts_per_rev=args.counts_per_rev
+        )
+    except ValueError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    exo = VirtualExoskeleton(args.family, firmware=firmware)
+    master, slave, path = open_pty()
+    stop = threading.Event()
+    server = PtyDevice(exo, master, faults)
+
+    def on_stop(signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    def on_toggle(signum: int, _frame: FrameType | None) -> None:
+        server.estop_toggle.set()
+
+    signal.signal(signal.SIGINT, on_stop)
+    signal.signal(signal.SIGTERM, on_stop)
+    signal.signal(signal.SIGUSR1, on_toggle)
+    print(path, flush=True)
+    try:
+        ended = server.serve(stop)
+    finally:
+        import os
+
+        for fd in (master, slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+    print(f"virtual-device: {ended} after {exo.t:.3f} s", file=sys.stderr)
+    return 0
+
+
+# ------------------------------------------------------------------------ imrac relay
+
+
+def _cmd_relay(args: argparse.Namespace) -> int:
+    from .hw.device import DeviceSpecError, parse_device_spec
+    from .hw.relay import run_relay
+    from .hw.transport import LinkError, SerialTransport
+
+    listen = _host_port("--listen", args.listen)
+    try:
+        _, opts = parse_device_spec("serial:" + args.serial)
+    except DeviceSpecError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    try:
+        serial = SerialTransport(str(opts["port"]), int(str(opts["baud"])))
+    except LinkError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    stop = threading.Event()
+
+    def on_stop(signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_stop)
+    signal.signal(signal.SIGTERM, on_stop)
+
+    def log(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    try:
+        stats = run_relay(
+            serial, listen, stop, pc_timeout_s=args.pc_timeout_ms * 1e-3, log=log,
+            ready=lambda a: print(f"{a[0]}:{a[1]}", flush=True),
+        )  # fmt: skip
+    except OSError as exc:
+        raise RuntimeUsageError(f"--listen {args.listen}: {exc}") from None
+    finally:
+        serial.close()
+    return 0 if stats.ended == "stopped" else 1
+
+
+# ------------------------------------------------------------ sessions and export
+
+
+def _cmd_sessions(args: argparse.Namespace) -> int:
+    from .store import StoreError, list_sessions
+
+    _existing_db(args.db)
+    try:
+        rows = list_sessions(args.db)
+    except StoreError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    if args.json:
+        print(json.dumps(json_value(rows), indent=2))
+        return 0
+    print(f"{'id':>4} {'controller':<10} {'device':<24} {'samples':>8}  final state")
+    for r in rows:
+        print(f"{r['id']:>4} {r['controller']:<10} {r['device'][:24]:<24} {r['samples']:>8}  "
+              f"{r['final_state']}")  # fmt: skip
+    return 0
+
+
+def _existing_db(db: str) -> None:
+    if "://" not in db and not Path(db).is_file():
+        raise RuntimeUsageError(f"--db {db} is not a database file")
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .store import StoreError, export_session
+
+    _existing_db(args.db)
+    out = Path(args.out)
+    if out.suffix.lower() not in (".csv", ".parquet"):
+        raise RuntimeUsageError(f"--out must end in .csv or .parquet, got {out.name!r}")
+    if not out.parent.is_dir():
+        raise RuntimeUsageError(f"--out: directory {out.parent} does not exist")
+    try:
+        n = export_session(args.db, args.session, out)
+    except StoreError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    print(f"wrote {n} samples of session {args.session} to {out}")
+    return 0
+
+
+def add_runtime_parsers(sub: Any) -> None:
+    """Register the runtime commands on the ``imrac`` sub-parser collection."""
+    r = sub.add_parser("run", help="real-time control of the exoskeleton (virtual or real)")
+    r.add_argument("--device", required=True, help="virtual | serial:PORT[@BAUD] | tcp://HOST:PORT")
+    r.add_argument("--controller", required=True, type=str.lower,
+                   help="imrac | imrac-zn | mrac | pd | pid")  # fmt: skip
+    r.add_argument("--family", help="joint models and adaptive law: amiri2023 | amiri2019")
+    r.add_argument("--rate", type=_number("--rate", 0, 10_000), default=1000.0, help="Hz")
+    r.add_argument("--duration", type=_number("--duration", 0), default=10.0, help="s")
+    r.add_argument("--trajectory", default="gait", help="gait | CSV (t_s, hip_deg, knee_deg)")
+    r.add_argument("--stride", type=_number("--stride", 0), default=2.5, help="stride period, s")
+    r.add_argument("--amplitude", type=_number("--amplitude", 0, 1.5, strict=False), default=0.5,
+                   help="share of the normal range of motion")  # fmt: skip
+    r.add_argument("--gains", help="initial gains, e.g. hip=5.34,19.9;knee=2.77,8.92")
+    r.add_argument("--counts-per-rev", type=int, default=8192, help="encoder counts per rev")
+    r.add_argument("--max-speed", type=_number("--max-speed", 0), default=10.0,
+                   help="joint speed limit, rad/s")  # fmt: skip
+    r.add_argument("--link-timeout-ms", type=_number("--link-timeout-ms", 0), default=50.0)
+    r.add_argument("--record", metavar="DB", help="session store: SQLite path or database URL")
+    r.add_argument("--patient-id", type=int, help="patient the session belongs to")
+    r.add_argument("--json", action="store_true", help="print one JSON object")
+    r.set_defaults(func=_cmd_run)
+
+    v = sub.add_parser("virtual-device", help="the virtual exoskeleton behind a pseudo-terminal")
+    v.add_argument("--pty", action="store_true", help="serve on a pty; prints its path first")
+    v.add_argument("--family", default="amiri2023", choices=["amiri2023", "amiri2019"])
+    v.add_argument("--watchdog-ms", type=_number("--watchdog-ms", 0), default=50.0)
+    v.add_argument("--counts-per-rev", type=int, default=8192)
+    v.add_argument("--corrupt", type=_number("--corrupt", 0, 1, strict=False), default=0.0,
+                   help="probability a STATUS frame is corrupted")  # fmt: skip
+    v.add_argument("--drop", type=_number("--drop", 0, 1, strict=False), default=0.0,
+                   help="probability a STATUS frame is lost")  # fmt: skip
+    v.add_argument("--delay-ms", type=_number("--delay-ms", 0, strict=False), default=0.0)
+    v.add_argument("--glitch-at", type=_number("--glitch-at", 0, strict=False),
+                   help="s: encoder 0 jumps 500 counts")  # fmt: skip
+    v.add_argument("--estop-at", type=_number("--estop-at", 0, strict=False),
+                   help="s: the e-stop input opens")  # fmt: skip
+    v.add_argument("--vanish-at", type=_number("--vanish-at", 0, strict=False),
+                   help="s: the device disappears (pty closed)")  # fmt: skip
+    v.add_argument("--mute-at", type=_number("--mute-at", 0, strict=False),
+                   help="s: the device stops answering")  # fmt: skip
+    v.add_argument("--seed", type=int, default=0)
+    v.set_defaults(func=_cmd_virtual_device)
+
+    y = sub.add_parser("relay", help="Raspberry Pi bridge: Arduino serial <-> PC over TCP")
+    y.add_argument("--serial", required=True, help="PORT[@BAUD] of the Arduino")
+    y.add_argument("--listen", required=True, help="HOST:PORT for the PC (port 0: any)")
+    y.add_argument("--pc-timeout-ms", type=_number("--pc-timeout-ms", 0), default=100.0,
+                   help="PC silence that counts as a dropped link")  # fmt: skip
+    y.set_defaults(func=_cmd_relay)
+
+    s = sub.add_parser("sessions", help="list the recorded sessions of a session store")
+    s.add_argument("--db", required=True)
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=_cmd_sessions)
+
+    e = sub.add_parser("export", help="export one recorded session to CSV or Parquet")
+    e.add_argument("--db", required=True)
+    e.add_argument("--session", required=True, type=int)
+    e.add_argument("--out", required=True, help="FILE.csv or FILE.parquet")
+    e.set_defaults(func=_cmd_export)

@@ -1,0 +1,209 @@
+"""The virtual exoskeleton behind a pseudo-terminal: the real serial driver, end to end.
+
+``imrac virtual-device --pty`` opens a pty pair, prints the slave's path and then behaves like
+the Arduino at the other end of a USB cable: frames in, STATUS frames out, the firmware's
+watchdog, e-stop and fault flags, the leg moving in real time.  Fault injection (corrupted,
+dropped and delayed STATUS frames, an encoder glitch, the e-stop input, the device vanishing)
+lets the host's handling of each be tested through the same bytes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import select
+import threading
+import time
+import tty
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .protocol import NUM_MOTORS
+from .virtual import VirtualExoskeleton
+
+__all__ = ["FaultInjection", "PtyDevice", "open_pty"]
+
+
+@dataclass(frozen=True)
+class FaultInjection:
+    """Faults the virtual device injects into its own behaviour (all off by default).
+
+    Parameters
+    ----------
+    corrupt_prob : float
+        Probability that a STATUS frame has one byte flipped on the wire.
+    drop_prob : float
+        Probability that a STATUS frame is lost.
+    delay_s : float
+        Extra latency of every STATUS frame, s.
+    glitch_at_s : float, optional
+        From this time on, encoder 0 reads ``glitch_counts`` more (a slipped encoder).
+    glitch_counts : int
+        Size of the glitch, counts.
+    estop_at_s : float, optional
+        The MCU's e-stop input opens at this time.
+    vanish_at_s : float, optional
+        The device disappears (the pty is closed) at this time.
+    mute_at_s : float, optional
+        From this time on the device stops answering (a hung MCU or a cut wire).
+    seed : int
+        Seeds the random faults.
+    """
+
+    corrupt_prob: float = 0.0
+    drop_prob: float = 0.0
+    delay_s: float = 0.0
+    glitch_at_s: float | None = None
+    glitch_counts: int = 500
+    estop_at_s: float | None = None
+    vanish_at_s: float | None = None
+    mute_at_s: float | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("corrupt_prob", "drop_prob"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 <= v <= 1):
+                raise ValueError(f"{name} must be a probability in [0, 1], got {v!r}")
+        if not (math.isfinite(self.delay_s) and self.delay_s >= 0):
+            raise ValueError(f"delay_s must be >= 0, got {self.delay_s!r}")
+        for name in ("glitch_at_s", "estop_at_s", "vanish_at_s", "mute_at_s"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a time >= 0, got {v!r}")
+
+
+def open_pty() -> tuple[int, int, str]:
+    """A raw pty pair: (master fd, slave fd, slave path).
+
+    The slave is put in raw mode at once: with the default line discipline the STATUS bytes
+    written to the master would be echoed back as if the host had sent them.
+    """
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    return master, slave, os.ttyname(slave)
+
+
+class PtyDevice:
+    """Serve a :class:`VirtualExoskeleton` on a pty master in real time.
+
+    Parameters
+    ----------
+    exo : VirtualExoskeleton
+    master_fd : int
+        The pty master (non-blocking).
+    faults : FaultInjection
+    clock : callable
+        Monotonic seconds.
+    """
+
+    def __init__(
+        self,
+        exo: VirtualExoskeleton,
+        master_fd: int,
+        faults: FaultInjection | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.exo = exo
+        self.fd = master_fd
+        self.faults = faults or FaultInjection()
+        self._clock = clock
+        self._rng = np.random.default_rng(self.faults.seed)
+        self._queue: deque[tuple[float, bytes]] = deque()
+        self.estop_toggle = threading.Event()
+        self.frames_in = 0
+        self.frames_out = 0
+
+    def _catch_up(self, t: float) -> None:
+        periods = math.floor((t - self.exo.t) / self.exo.dt + 1e-9)
+        if periods > 0:
+            self.exo.advance(periods)
+
+    def _apply_timed_faults(self, t: float) -> None:
+        f = self.faults
+        fw = self.exo.firmware
+        if f.glitch_at_s is not None and t >= f.glitch_at_s and fw.count_offset[0] == 0:
+            fw.count_offset[0] = f.glitch_counts
+        if f.estop_at_s is not None and t >= f.estop_at_s:
+            fw.estop = True
+        if self.estop_toggle.is_set():
+            self.estop_toggle.clear()
+            fw.estop = not fw.estop
+
+    def _outgoing(self, t: float, data: bytes) -> None:
+        f = self.faults
+        for frame in data.split(b"\x00")[:-1]:
+            raw = bytearray(frame + b"\x00")
+            if f.drop_prob and self._rng.random() < f.drop_prob:
+                continue
+            if f.corrupt_prob and self._rng.random() < f.corrupt_prob:
+                i = int(self._rng.integers(0, len(raw) - 1))
+                raw[i] ^= 1 << int(self._rng.integers(0, 8))
+                if raw[i] == 0:  # keep the framing: corrupt the content, not the delimiter
+                    raw[i] = 0x55
+            self._queue.append((t + f.delay_s, bytes(raw)))
+
+    def _flush(self, t: float) -> None:
+        while self._queue and self._queue[0][0] <= t:
+            _, frame = self._queue.popleft()
+            try:
+                os.write(self.fd, frame)
+                self.frames_out += 1
+            except BlockingIOError:
+                # Nobody is reading the serial port: the bytes are lost, as on a real line.
+                pass
+            except OSError:
+                return
+
+    def serve(self, stop: threading.Event) -> str:
+        """Run until ``stop`` is set (or the fault plan makes the device vanish).
+
+        Returns why it ended: ``"stopped"`` or ``"vanished"``.
+        """
+        t0 = self._clock()
+        f = self.faults
+        while not stop.is_set():
+            t = self._clock() - t0
+            if f.vanish_at_s is not None and t >= f.vanish_at_s:
+                return "vanished"
+            self._catch_up(t)
+            self._apply_timed_faults(t)
+            self._flush(t)
+            wait = self.exo.dt
+            if self._queue:
+                wait = min(wait, max(0.0, self._queue[0][0] - t))
+            try:
+                ready, _, _ = select.select([self.fd], [], [], wait)
+            except InterruptedError:
+                continue
+            if not ready:
+                continue
+            try:
+                data = os.read(self.fd, 4096)
+            except BlockingIOError:
+                continue
+            except OSError:
+                # EIO: no process has the slave open (the host closed the port); wait for
+                # the next one, as an MCU waits for the next USB connection.
+                time.sleep(self.exo.dt)
+                continue
+            t = self._clock() - t0
+            if f.mute_at_s is not None and t >= f.mute_at_s:
+                continue
+            self._catch_up(t)
+            self._apply_timed_faults(t)
+            self.exo.write(data)
+            out = self.exo.read()
+            self.frames_in += out.count(b"\x00")
+            self._outgoing(t, out)
+            self._flush(t)
+        return "stopped"
+
+    def motor_voltages(self) -> list[float]:
+        """Voltages the virtual drivers apply now (V, LH LK RH RK)."""
+        v = self.exo.firmware.voltage(self.exo.t)
+        return [float(x) for x in np.asarray(v).reshape(NUM_MOTORS)]

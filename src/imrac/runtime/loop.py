@@ -1,0 +1,423 @@
+"""The fixed-rate control loop: device in, simulation's controller, safety layer, device out.
+
+Every period ``k`` (deadline ``t0 + k T`` on a monotonic clock):
+
+1. wait for the deadline (sleep, then spin the last fraction of a millisecond);
+2. read every STATUS that arrived; the newest gives the joint angles, its ``ack_seq`` the
+   round-trip time of the command it answers; MCU fault bits (its e-stop input, watchdog,
+   over-current) become safety faults;
+3. the controller — the very object the simulator uses — steps on (reference, angles);
+4. the safety layer decides the voltage (clamp, slew, range-of-motion tiers, speed, gains,
+   link timeout; any fault latches 0 V);
+5. the command goes out as duty + direction; the sample is handed to the recorder.
+
+A fault ends the run (after the zero command) unless ``stop_on_fault`` is off; a stop request
+(Ctrl-C, SIGTERM, the clinician's stop) ends it too.  Either way the motors are commanded to
+zero, drivers disabled, before :func:`run_realtime` returns.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..hw.device import Device, Measurement
+from ..hw.protocol import JOINTS, NUM_MOTORS
+from ..hw.protocol import Fault as McuFault
+from ..hw.transport import LinkError
+from ..metrics._json import json_value
+from ..metrics._tracking import tracking_metrics
+from .safety import Fault, SafetyLayer
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "Clock",
+    "LoopConfig",
+    "Recorder",
+    "RunReport",
+    "Sample",
+    "gain_names",
+    "run_realtime",
+]
+
+
+class Clock:
+    """Monotonic time and a precise wait: sleep to within ``spin_s`` of the deadline, then spin.
+
+    ``time.sleep`` alone overshoots by 50-100 µs on a loaded Linux box; the spin removes that
+    at the cost of a fraction of a core.
+    """
+
+    def __init__(self, spin_s: float = 3e-4) -> None:
+        self.spin_s = float(spin_s)
+
+    def now(self) -> float:
+        """Seconds, monotonic."""
+        return time.perf_counter()
+
+    def sleep_until(self, deadline: float) -> None:
+        """Return at (or just after) ``deadline``."""
+        remaining = deadline - time.perf_counter()
+        if remaining > self.spin_s:
+            time.sleep(remaining - self.spin_s)
+        while time.perf_counter() < deadline:
+            pass
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Settings of :func:`run_realtime`.
+
+    Parameters
+    ----------
+    rate_hz : float
+        Control rate; the controller's period must be ``1 / rate_hz``.
+    startup_timeout_s : float
+        Longest wait for the device's first STATUS before the run is abandoned.
+    stop_on_fault : bool
+        End the run at the first fault (after commanding zero).
+    """
+
+    rate_hz: float = 1000.0
+    startup_timeout_s: float = 2.0
+    stop_on_fault: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 10_000):
+            raise ValueError(f"rate must be in (0, 10000] Hz, got {self.rate_hz!r}")
+        if not (math.isfinite(self.startup_timeout_s) and self.startup_timeout_s > 0):
+            raise ValueError("startup_timeout_s must be positive")
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One control period as recorded (SI units; joints LH, LK, RH, RK)."""
+
+    k: int
+    t_s: float
+    desired_rad: FloatArray
+    measured_rad: FloatArray
+    command_v: FloatArray
+    voltage_v: FloatArray
+    duty: tuple[int, ...]
+    direction: tuple[int, ...]
+    gains: FloatArray
+    faults: int
+    mcu_faults: int
+
+
+class Recorder(Protocol):
+    """Where samples go (:class:`imrac.store.SessionRecorder` writes them to the database)."""
+
+    def append(self, sample: Sample) -> None:
+        """Record one period (must not block the loop)."""
+        ...
+
+    def event(self, t_s: float, kind: str, cause: str) -> None:
+        """Record a fault, warning or note."""
+        ...
+
+
+@dataclass
+class RunReport:
+    """What a real-time run did (``imrac run --json``)."""
+
+    samples: int
+    missed_deadlines: int
+    period_error_us: dict[str, float]
+    latency_us: dict[str, float]
+    faults: list[dict[str, Any]]
+    warnings: list[dict[str, Any]]
+    max_abs_voltage_v: float
+    final_state: str
+    """``completed``, ``fault``, ``stopped`` (stop request) or ``no_device``."""
+    tracking: dict[str, dict[str, float]]
+    stale_periods: int
+    rx_errors: int
+    rate_hz: float
+    duration_s: float
+    device: str
+    gain_names: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        out: dict[str, Any] = json_value(self.__dict__)
+        return out
+
+
+def _gains(controller: Any, state: Any) -> dict[str, Any]:
+    probe = getattr(controller, "probe", None)
+    if probe is None:
+        return {}
+    # theta_m is the reference model's output, not a gain.
+    return {n: g for n, g in sorted(probe(state).items()) if n != "theta_m"}
+
+
+def gain_names(controller: Any) -> list[str]:
+    """Names of the gains :func:`run_realtime` records each period, e.g. ``K[0]``.
+
+    Examples
+    --------
+    >>> from imrac.control import PD, PerJoint
+    >>> gain_names(PerJoint([PD(1.0, 2.0)] * 4))
+    []
+    """
+    g = _gains(controller, controller.initial_state((NUM_MOTORS,)))
+    return [f"{n}[{j}]" for n, v in g.items() for j in range(np.atleast_1d(v).size)]
+
+
+def _percentiles(x: list[float] | FloatArray) -> dict[str, float]:
+    a = np.asarray(x, dtype=float)
+    if a.size == 0:
+        return {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
+    return {
+        "p50": float(np.percentile(a, 50)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(np.max(a)),
+    }
+
+
+_MCU_FAULTS = (
+    (McuFault.ESTOP, "MCU e-stop input"),
+    (McuFault.WATCHDOG, "MCU watchdog: no valid command reached it in time"),
+    (McuFault.OVERCURRENT, "MCU over-current"),
+)
+
+
+def _tracking(desired: FloatArray, measured: FloatArray, n: int) -> dict[str, Any]:
+    """``{hip, knee}`` pooled over both legs, plus each joint, in rad."""
+    if n == 0:
+        nan = {"me": float("nan"), "ae": float("nan"), "rms": float("nan")}
+        return {"hip": nan, "knee": nan, "joints": {j: nan for j in JOINTS}}
+    e = desired[:n] - measured[:n]
+    out: dict[str, Any] = {}
+    for name, cols in (("hip", [0, 2]), ("knee", [1, 3])):
+        tm = tracking_metrics(e[:, cols].reshape(-1))
+        out[name] = {"me": float(tm.me), "ae": float(tm.ae), "rms": float(tm.rms)}
+    joints = {}
+    for i, j in enumerate(JOINTS):
+        tm = tracking_metrics(e[:, i])
+        joints[j] = {"me": float(tm.me), "ae": float(tm.ae), "rms": float(tm.rms)}
+    out["joints"] = joints
+    return out
+
+
+def run_realtime(
+    device: Device,
+    controller: Any,
+    reference_rad: FloatArray,
+    safety: SafetyLayer,
+    config: LoopConfig | None = None,
+    *,
+    clock: Clock | None = None,
+    recorder: Recorder | None = None,
+    stop: threading.Event | None = None,
+    estop: threading.Event | None = None,
+    on_sample: Callable[[Sample], None] | None = None,
+) -> RunReport:
+    """Run ``controller`` on ``device`` at a fixed rate for ``len(reference_rad)`` periods.
+
+    Parameters
+    ----------
+    device : Device
+        The exoskeleton (virtual, serial or TCP).
+    controller : StatefulController
+        Four joints (LH, LK, RH, RK), e.g. a :class:`~imrac.control.PerJoint`; its period must
+        be the loop's.  Its optional ``probe(state)`` gives the gains to record and bound.
+    reference_rad : ndarray (K, 4)
+        Desired joint angles per period, rad.
+    safety : SafetyLayer
+        Guards four joints; every command passes it.
+    config : LoopConfig
+    clock : Clock
+        Monotonic time and the wait.
+    recorder : Recorder, optional
+        Receives every sample and event.
+    stop, estop : threading.Event, optional
+        Set by a signal handler or another thread: ``stop`` ends the run normally (motors to
+        zero), ``estop`` latches an emergency stop.
+    on_sample : callable, optional
+        Called with each :class:`Sample` (live plots).
+
+    Returns
+    -------
+    RunReport
+    """
+    cfg = config or LoopConfig()
+    clock = clock or Clock()
+    period = 1.0 / cfg.rate_hz
+    ref = np.asarray(reference_rad, dtype=float)
+    if ref.ndim != 2 or ref.shape[1] != NUM_MOTORS:
+        raise ValueError(f"reference must have shape (K, {NUM_MOTORS}), got {ref.shape}")
+    if abs(float(controller.dt) - period) > 1e-9 * period + 1e-12:
+        raise ValueError(
+            f"controller period {controller.dt} s does not match the loop rate {cfg.rate_hz} Hz"
+        )
+    if safety.n_joints != NUM_MOTORS:
+        raise ValueError(f"the safety layer must guard {NUM_MOTORS} joints")
+    n_total = ref.shape[0]
+    desired = np.full((n_total, NUM_MOTORS), np.nan)
+    measured = np.full((n_total, NUM_MOTORS), np.nan)
+    period_err: list[float] = []
+    latencies: list[float] = []
+    missed = 0
+    stale = 0
+    max_v = 0.0
+    final = "completed"
+    names = gain_names(controller)
+
+    def log_events(start: int) -> int:
+        for ev in safety.events[start:]:
+            if recorder is not None:
+                recorder.event(ev.t_s, ev.kind, ev.cause)
+        return len(safety.events)
+
+    logged = 0
+    # Start-up: poll until the device answers, motors off.
+    t_start = clock.now()
+    latest: Measurement | None = None
+    try:
+        while latest is None:
+            device.heartbeat()
+            got = device.receive(timeout_s=0.02)
+            if got:
+                latest = got[-1]
+            elif clock.now() - t_start > cfg.startup_timeout_s:
+                final = "no_device"
+                break
+    except LinkError as exc:
+        final = "no_device"
+        safety.fault(0.0, Fault.LINK, str(exc))
+    k = 0
+    # Another Python thread (the recorder, a web server) holding the GIL would delay a period
+    # by up to the switch interval (5 ms by default): ask for it back within 100 µs.
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)
+    if latest is not None:
+        state = controller.initial_state((NUM_MOTORS,))
+        # One throw-away step (the state is explicit): compiles the kernels before the clock
+        # starts, so the first period is not a JIT compilation.
+        controller.step(state, ref[0], latest.angles_rad)
+        t0 = clock.now()
+        last_start = None
+        # Before the first command the MCU's watchdog is (rightly) tripped; only a bit that
+        # rises later is a fault.
+        mcu_seen = latest.status.faults & int(McuFault.WATCHDOG)
+        # The MCU's clock, unwrapped (its u32 µs counter wraps every 71.6 min).
+        mcu_us = latest.status.t_us
+        mcu_s = 0.0
+        try:
+            while k < n_total:
+                deadline = t0 + k * period
+                clock.sleep_until(deadline)
+                start = clock.now()
+                if last_start is not None:
+                    period_err.append(abs((start - last_start) - period) * 1e6)
+                last_start = start
+                t = start - t0
+                if stop is not None and stop.is_set():
+                    final = "stopped"
+                    break
+                if estop is not None and estop.is_set():
+                    safety.estop(t, "stop request")
+                got = device.receive()
+                if got:
+                    latest = got[-1]
+                    mcu_s += ((latest.status.t_us - mcu_us) % 2**32) * 1e-6
+                    mcu_us = latest.status.t_us
+                    for m in got:
+                        if m.rtt_s is not None:
+                            latencies.append(m.rtt_s * 1e6)
+                else:
+                    stale += 1
+                status = latest.status
+                # Bits the MCU raises now, not those it reported before.
+                new_mcu = status.faults & ~mcu_seen
+                mcu_seen = status.faults
+                for bit, cause in _MCU_FAULTS:
+                    if new_mcu & bit:
+                        flag = Fault.ESTOP if bit == McuFault.ESTOP else Fault.MCU
+                        safety.fault(t, flag, cause)
+                q = latest.angles_rad
+                r = ref[k]
+                u, state = controller.step(state, r, q)
+                gains = _gains(controller, state)
+                gain_vec = np.concatenate(
+                    [np.atleast_1d(np.asarray(v, dtype=float)) for v in gains.values()]
+                ) if gains else np.zeros(0)  # fmt: skip
+                if gains:
+                    safety.check_gains(t, gains)
+                if got or k == 0:
+                    decision = safety.check(t, u, q, measured_at=mcu_s)
+                else:
+                    # Nothing new this period: hold the last safe output within the link
+                    # timeout, fault beyond it.
+                    decision = safety.check_timeout(t)
+                faulted = safety.faults != Fault.NONE
+                v = np.zeros(NUM_MOTORS) if faulted else decision.voltage
+                if faulted:
+                    device.send_zero()
+                else:
+                    device.send_voltage(v, enable=True)
+                cmd = device.last_command
+                assert cmd is not None
+                if clock.now() - t0 > (k + 1) * period:
+                    missed += 1
+                desired[k] = r
+                measured[k] = q
+                max_v = max(max_v, float(np.max(np.abs(v))))
+                sample = Sample(
+                    k, t, r, q, np.asarray(u, dtype=float), v, cmd.duty, cmd.direction,
+                    gain_vec, int(safety.faults), int(status.faults),
+                )  # fmt: skip
+                if recorder is not None:
+                    recorder.append(sample)
+                if on_sample is not None:
+                    on_sample(sample)
+                logged = log_events(logged)
+                k += 1
+                if faulted and cfg.stop_on_fault:
+                    final = "fault"
+                    break
+        except LinkError as exc:
+            safety.fault(clock.now() - t0, Fault.LINK, str(exc))
+            final = "fault"
+        finally:
+            # Whatever ended the run: zero duty, drivers disabled.
+            for _ in range(3):
+                try:
+                    device.send_zero()
+                except LinkError:
+                    break
+    sys.setswitchinterval(switch)
+    if final == "completed" and safety.faults != Fault.NONE:
+        final = "fault"
+    logged = log_events(logged)
+    faults = [{"t_s": e.t_s, "cause": e.cause} for e in safety.events if e.kind == "fault"]
+    warnings = [{"t_s": e.t_s, "cause": e.cause} for e in safety.events if e.kind == "warning"]
+    return RunReport(
+        samples=k,
+        missed_deadlines=missed,
+        period_error_us=_percentiles(period_err),
+        latency_us=_percentiles(latencies),
+        faults=faults,
+        warnings=warnings,
+        max_abs_voltage_v=max_v,
+        final_state=final,
+        tracking=_tracking(desired, measured, k),
+        stale_periods=stale,
+        rx_errors=len(device.errors),
+        rate_hz=cfg.rate_hz,
+        duration_s=k * period,
+        device=device.description,
+        gain_names=names,
+    )

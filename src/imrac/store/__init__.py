@@ -1,0 +1,19 @@
+"""The session store: every real-time run, sample by sample, in SQLite (WAL) or PostgreSQL.
+
+The runtime writes it (:class:`SessionRecorder`); the clinician interface and
+``imrac sessions`` / ``imrac export`` read it.
+"""
+
+from ._export import export_session, list_sessions, load_session
+from ._recorder import SessionRecorder
+from ._schema import SAMPLE_COLUMNS, StoreError, engine_for
+
+__all__ = [
+    "SAMPLE_COLUMNS",
+    "SessionRecorder",
+    "StoreError",
+    "engine_for",
+    "export_session",
+    "list_sessions",
+    "load_session",
+]

@@ -1,0 +1,117 @@
+"""Reading the session store back: list sessions, load one, export to CSV or Parquet."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import func, select
+
+from ._schema import SAMPLE_COLUMNS, StoreError, engine_for, events, samples, sessions
+
+__all__ = ["export_session", "list_sessions", "load_session"]
+
+
+def list_sessions(db: str) -> list[dict[str, Any]]:
+    """Every session with its outcome and sample count, oldest first."""
+    engine = engine_for(db)
+    try:
+        with engine.connect() as conn:
+            counts: dict[int, int] = {
+                int(sid): int(n)
+                for sid, n in conn.execute(
+                    select(samples.c.session_id, func.count()).group_by(samples.c.session_id)
+                ).all()
+            }
+            rows = conn.execute(select(sessions).order_by(sessions.c.id)).mappings().all()
+    finally:
+        engine.dispose()
+    out = []
+    for r in rows:
+        d = dict(r)
+        d["report"] = json.loads(d["report"]) if d.get("report") else None
+        d["settings"] = json.loads(d["settings"]) if d.get("settings") else None
+        d["gain_names"] = json.loads(d["gain_names"]) if d.get("gain_names") else []
+        d["samples"] = int(counts.get(d["id"], 0))
+        out.append(d)
+    return out
+
+
+def load_session(db: str, session_id: int) -> dict[str, Any]:
+    """One session: ``{"session": {...}, "columns": [...], "rows": [...], "events": [...]}``.
+
+    ``rows`` are tuples in ``columns`` order; the gains are expanded into one column each,
+    named by the session's ``gain_names``.
+    """
+    engine = engine_for(db)
+    try:
+        with engine.connect() as conn:
+            meta = conn.execute(select(sessions).where(sessions.c.id == session_id)).mappings()
+            found = meta.first()
+            if found is None:
+                raise StoreError(f"no session {session_id} in {db}")
+            info = dict(found)
+            data = conn.execute(
+                select(samples).where(samples.c.session_id == session_id).order_by(samples.c.k)
+            ).mappings()
+            sample_rows = [dict(r) for r in data]
+            evs = [
+                dict(r)
+                for r in conn.execute(
+                    select(events.c.t_s, events.c.kind, events.c.cause)
+                    .where(events.c.session_id == session_id)
+                    .order_by(events.c.id)
+                ).mappings()
+            ]
+    finally:
+        engine.dispose()
+    gain_names = json.loads(info["gain_names"]) if info.get("gain_names") else []
+    columns = ["k", "t_s", *SAMPLE_COLUMNS, *(f"gain_{g}" for g in gain_names), "faults",
+               "mcu_faults"]  # fmt: skip
+    rows = []
+    for r in sample_rows:
+        gains = json.loads(r["gains"]) if r["gains"] else []
+        gains = (gains + [None] * len(gain_names))[: len(gain_names)]
+        rows.append(
+            (r["k"], r["t_s"], *(r[c] for c in SAMPLE_COLUMNS), *gains, r["faults"],
+             r["mcu_faults"])
+        )  # fmt: skip
+    return {"session": info, "columns": columns, "rows": rows, "events": evs}
+
+
+def export_session(db: str, session_id: int, path: str | os.PathLike[str]) -> int:
+    """Write one session's samples to ``path`` (``.csv`` or ``.parquet``); returns the rows.
+
+    The file appears complete or not at all (written beside it, then renamed).
+    """
+    target = Path(path)
+    kind = target.suffix.lower()
+    if kind not in (".csv", ".parquet"):
+        raise StoreError(f"export file must end in .csv or .parquet, got {target.name!r}")
+    data = load_session(db, session_id)
+    fd, tmp = tempfile.mkstemp(dir=target.parent or ".", prefix=".export-", suffix=kind)
+    os.close(fd)
+    try:
+        if kind == ".csv":
+            with open(tmp, "w", newline="", encoding="utf-8") as fh:
+                w = csv.writer(fh)
+                w.writerow(data["columns"])
+                w.writerows(data["rows"])
+        else:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            cols = list(zip(*data["rows"], strict=True)) if data["rows"] else [()] * len(
+                data["columns"])  # fmt: skip
+            table = pa.table({name: list(col) for name, col in zip(data["columns"], cols,
+                                                                     strict=True)})  # fmt: skip
+            pq.write_table(table, tmp)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return len(data["rows"])

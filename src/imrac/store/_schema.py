@@ -1,0 +1,138 @@
+"""The session store's schema (SQLAlchemy Core): one definition for SQLite and PostgreSQL.
+
+``sessions``  one row per run (device, controller, settings, outcome, report);
+``samples``   one row per control period (SI units, joints LH LK RH RK);
+``events``    faults, warnings and notes with their time and cause.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import (
+    Column,
+    Engine,
+    Float,
+    ForeignKey,
+    Integer,
+    MetaData,
+    String,
+    Table,
+    Text,
+    create_engine,
+    event,
+)
+
+from ..hw.protocol import JOINTS
+
+__all__ = [
+    "SAMPLE_COLUMNS",
+    "StoreError",
+    "engine_for",
+    "events",
+    "metadata",
+    "samples",
+    "sessions",
+]
+
+
+class StoreError(ValueError):
+    """A database URL or session that cannot be used."""
+
+
+metadata = MetaData()
+
+sessions = Table(
+    "sessions",
+    metadata,
+    Column("id", Integer, primary_key=True, autoincrement=True),
+    Column("started_at", Float, nullable=False, doc="Unix time of the first period, s"),
+    Column("ended_at", Float),
+    Column("device", String(200), nullable=False),
+    Column("controller", String(40), nullable=False),
+    Column("family", String(40)),
+    Column("rate_hz", Float, nullable=False),
+    Column("planned_duration_s", Float),
+    Column("trajectory", Text),
+    Column("gain_names", Text, doc="JSON list naming the samples' gains"),
+    Column("patient_id", Integer, nullable=True),
+    Column("final_state", String(40)),
+    Column("report", Text, doc="JSON run report"),
+    Column("settings", Text, doc="JSON settings of the run"),
+)
+
+SAMPLE_COLUMNS: tuple[str, ...] = (
+    *(f"desired_{j}_rad" for j in JOINTS),
+    *(f"measured_{j}_rad" for j in JOINTS),
+    *(f"command_{j}_v" for j in JOINTS),
+    *(f"voltage_{j}_v" for j in JOINTS),
+    *(f"duty_{j}" for j in JOINTS),
+    *(f"direction_{j}" for j in JOINTS),
+)
+"""Per-joint signal columns of ``samples``, in order (after ``k`` and ``t_s``)."""
+
+samples = Table(
+    "samples",
+    metadata,
+    Column("session_id", Integer, ForeignKey("sessions.id"), primary_key=True),
+    Column("k", Integer, primary_key=True),
+    Column("t_s", Float, nullable=False),
+    *(
+        Column(name, Integer if name.startswith(("duty_", "direction_")) else Float)
+        for name in SAMPLE_COLUMNS
+    ),
+    Column("gains", Text, doc="JSON list, named by sessions.gain_names"),
+    Column("faults", Integer, nullable=False),
+    Column("mcu_faults", Integer, nullable=False),
+)
+
+events = Table(
+    "events",
+    metadata,
+    Column("id", Integer, primary_key=True, autoincrement=True),
+    Column("session_id", Integer, ForeignKey("sessions.id"), nullable=False, index=True),
+    Column("t_s", Float),
+    Column("kind", String(20), nullable=False),
+    Column("cause", Text, nullable=False),
+)
+
+
+def database_url(db: str) -> str:
+    """A path or URL -> SQLAlchemy URL (a bare path is an SQLite file)."""
+    if "://" in db:
+        return db
+    if not db:
+        raise StoreError("empty database path")
+    return f"sqlite:///{db}"
+
+
+def engine_for(db: str, create: bool = True) -> Engine:
+    """Engine for ``db`` (path, ``sqlite:///PATH`` or ``postgresql://...``), tables created.
+
+    SQLite runs in WAL mode with ``synchronous=NORMAL``: a committed transaction survives the
+    process being killed, and readers (the clinician interface) never block the writer.
+    """
+    url = database_url(db)
+    kwargs: dict[str, Any] = {}
+    if url.startswith("sqlite"):
+        kwargs["connect_args"] = {"check_same_thread": False, "timeout": 30}
+    try:
+        engine = create_engine(url, **kwargs)
+    except Exception as exc:  # sqlalchemy raises several types for a bad URL
+        raise StoreError(f"cannot use database {db!r}: {exc}") from None
+    if url.startswith("sqlite"):
+
+        @event.listens_for(engine, "connect")
+        def _pragmas(dbapi_conn: Any, _record: Any) -> None:
+            cur = dbapi_conn.cursor()
+            cur.execute("PRAGMA journal_mode=WAL")
+            cur.execute("PRAGMA synchronous=NORMAL")
+            cur.execute("PRAGMA foreign_keys=ON")
+            cur.close()
+
+    if create:
+        try:
+            metadata.create_all(engine)
+        except Exception as exc:
+            raise StoreError(f"cannot open database {db!r}: {exc}") from None
+    return engine
