@@ -103,7 +103,7 @@ def _build_run(args: argparse.Namespace) -> dict[str, Any]:
     family = str(opts["family"]) if kind == "virtual" else args.family
     if args.family and kind == "virtual" and args.family != family and ":" in args.device:
         raise RuntimeUsageError(f"--family {args.family} contradicts --device {args.device}")
-    family = args.family or family
+    family = args.family or family or "amiri2023"
     if family not in PAPER_INITIAL_GAINS:
         raise RuntimeUsageError(f"--family must be amiri2023 or amiri2019, got {family!r}")
     if args.controller not in CONTROLLERS:
@@ -188,6 +188,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise RuntimeUsageError(f"--counts-per-rev must be positive, got {args.counts_per_rev}")
     plan = _build_run(args)
     safety = SafetyLayer(4, plan["safety"])
+    # The device first: a port that does not open is bad input, and nothing is recorded.
+    try:
+        device = open_device(args.device, counts_per_rev=args.counts_per_rev)
+    except LinkError as exc:
+        raise RuntimeUsageError(str(exc)) from None
     recorder = None
     if args.record is not None:
         meta = {
@@ -209,13 +214,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         try:
             recorder = SessionRecorder(str(args.record), meta)
         except StoreError as exc:
+            device.send_zero()
+            device.close()
             raise RuntimeUsageError(str(exc)) from None
-    try:
-        device = open_device(args.device, counts_per_rev=args.counts_per_rev)
-    except LinkError as exc:
-        if recorder is not None:
-            recorder.close("no_device", {"error": str(exc)})
-        raise RuntimeUsageError(str(exc)) from None
     stop = threading.Event()
     estop = threading.Event()
 

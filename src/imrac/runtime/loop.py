@@ -187,7 +187,7 @@ def _percentiles(x: list[float] | FloatArray) -> dict[str, float]:
 
 
 _MCU_FAULTS = (
-    (McuFault.ESTOP, "MCU e-stop input"),
+    (McuFault.ESTOP, "emergency stop: MCU e-stop input"),
     (McuFault.WATCHDOG, "MCU watchdog: no valid command reached it in time"),
     (McuFault.OVERCURRENT, "MCU over-current"),
 )

@@ -48,9 +48,8 @@ def _unpack(session_id: int, data: bytes) -> dict[str, Any]:
         row[name] = int(v) if name.startswith(("duty_", "direction_")) else v
     row["faults"] = int(a[2 + n])
     row["mcu_faults"] = int(a[3 + n])
-    row["gains"] = json.dumps(
-        [round(g, 9) if np.isfinite(g) else None for g in a[_N_FIXED:].tolist()]
-    )
+    # Shortest round-trip repr: the gains come back bit for bit.
+    row["gains"] = json.dumps([g if np.isfinite(g) else None for g in a[_N_FIXED:].tolist()])
     # JSON and some databases have no NaN: a non-finite value (what faulted the run) is NULL.
     for key, v in row.items():
         if isinstance(v, float) and not np.isfinite(v):
