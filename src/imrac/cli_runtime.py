@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import threading
@@ -315,14 +316,14 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
     try:
         ended = server.serve(stop)
     finally:
-        import os
-
         for fd in (master, slave):
             try:
                 os.close(fd)
             except OSError:
                 pass
-    print(f"virtual-device: {ended} after {exo.t:.3f} s", file=sys.stderr)
+    print(f"virtual-device: {ended} after {exo.t:.3f} s", file=sys.stderr, flush=True)
+    # Unplugged, the process stays until it is told to stop, like the one still running.
+    stop.wait()
     return 0
 
 

@@ -43,6 +43,7 @@ def run_relay(
     stop: threading.Event,
     *,
     pc_timeout_s: float = 0.1,
+    connect_grace_s: float = 10.0,
     log: Callable[[str], None] = lambda _msg: None,
     ready: Callable[[tuple[str, int]], None] | None = None,
 ) -> RelayStats:
@@ -57,7 +58,10 @@ def run_relay(
     stop : threading.Event
         Set by SIGTERM/SIGINT.
     pc_timeout_s : float
-        Silence from the PC after which its link counts as dropped.
+        Silence from the PC (once it has sent its first byte) after which its link counts as
+        dropped.
+    connect_grace_s : float
+        Longest wait for a connected PC's first byte (it may still be starting up).
     log : callable
         One line per connection event.
     ready : callable, optional
@@ -85,6 +89,7 @@ def run_relay(
     client: TcpTransport | None = None
     pending = bytearray()
     last_pc = 0.0
+    talking = False  # the silence timeout runs from the PC's first byte
 
     def drop(reason: str) -> None:
         nonlocal client
@@ -115,6 +120,7 @@ def run_relay(
                         client = TcpTransport.from_socket(sock, f"tcp://{peer[0]}:{peer[1]}")
                         stats.connections += 1
                         last_pc = now
+                        talking = False
                         log(f"relay: PC connected from {peer[0]}:{peer[1]}")
                     else:  # one controller at a time
                         sock.close()
@@ -140,6 +146,7 @@ def run_relay(
                     continue
                 if data:
                     last_pc = now
+                    talking = True
                     pending += data
                     end = pending.rfind(b"\x00")
                     if end >= 0:
@@ -154,8 +161,10 @@ def run_relay(
                         stats.frames_to_mcu += whole.count(b"\x00")
                     if len(pending) > 4096:  # a PC sending garbage without delimiters
                         pending.clear()
-            if client is not None and now - last_pc > pc_timeout_s:
+            if client is not None and talking and now - last_pc > pc_timeout_s:
                 drop(f"silent for {pc_timeout_s * 1e3:.0f} ms")
+            elif client is not None and not talking and now - last_pc > connect_grace_s:
+                drop(f"connected but silent for {connect_grace_s:g} s")
     finally:
         if client is not None:
             client.close()

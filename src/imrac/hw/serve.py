@@ -51,6 +51,9 @@ class FaultInjection:
         From this time on the device stops answering (a hung MCU or a cut wire).
     seed : int
         Seeds the random faults.
+
+    Times count from the first frame the host sends, so a test need not know how long the
+    host takes to start.
     """
 
     corrupt_prob: float = 0.0
@@ -166,12 +169,17 @@ class PtyDevice:
         """
         t0 = self._clock()
         f = self.faults
+        first: float | None = None  # the fault plan's time zero: the host's first frame
+
+        def fault_t(t: float) -> float:
+            return -math.inf if first is None else t - first
+
         while not stop.is_set():
             t = self._clock() - t0
-            if f.vanish_at_s is not None and t >= f.vanish_at_s:
+            if f.vanish_at_s is not None and fault_t(t) >= f.vanish_at_s:
                 return "vanished"
             self._catch_up(t)
-            self._apply_timed_faults(t)
+            self._apply_timed_faults(fault_t(t))
             self._flush(t)
             wait = self.exo.dt
             if self._queue:
@@ -192,10 +200,12 @@ class PtyDevice:
                 time.sleep(self.exo.dt)
                 continue
             t = self._clock() - t0
-            if f.mute_at_s is not None and t >= f.mute_at_s:
+            if first is None:
+                first = t
+            if f.mute_at_s is not None and fault_t(t) >= f.mute_at_s:
                 continue
             self._catch_up(t)
-            self._apply_timed_faults(t)
+            self._apply_timed_faults(fault_t(t))
             self.exo.write(data)
             out = self.exo.read()
             self.frames_in += out.count(b"\x00")

@@ -282,6 +282,10 @@ def run_realtime(
         return len(safety.events)
 
     logged = 0
+    # One throw-away step (the state is explicit) compiles the kernels before the device is
+    # addressed: a first period spent in the JIT would look like a dead link to the relay.
+    warm = controller.initial_state((NUM_MOTORS,))
+    controller.step(warm, ref[0], np.zeros(NUM_MOTORS))
     # Start-up: poll until the device answers, motors off.
     t_start = clock.now()
     latest: Measurement | None = None
@@ -304,9 +308,6 @@ def run_realtime(
     sys.setswitchinterval(1e-4)
     if latest is not None:
         state = controller.initial_state((NUM_MOTORS,))
-        # One throw-away step (the state is explicit): compiles the kernels before the clock
-        # starts, so the first period is not a JIT compilation.
-        controller.step(state, ref[0], latest.angles_rad)
         t0 = clock.now()
         last_start = None
         # Before the first command the MCU's watchdog is (rightly) tripped; only a bit that
