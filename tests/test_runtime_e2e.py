@@ -150,6 +150,13 @@ def test_encoder_glitch_over_the_pty(device: Proc) -> None:
     assert rc == 3 and "rad/s" in out["faults"][0]["cause"]
 
 
+def _started(p: subprocess.Popen[str]) -> None:
+    """Wait for ``imrac run`` to say its signal handlers are in place."""
+    assert p.stderr is not None
+    line = p.stderr.readline()
+    assert line.startswith("imrac run:"), line
+
+
 def _status_after(port: str, message: Heartbeat | Command, seq: int) -> Status:
     link = SerialTransport(port)
     try:
@@ -174,7 +181,8 @@ def test_sigterm_stops_the_motors_before_exit(device: Proc) -> None:
          "--duration", "30", "--json"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
     )  # fmt: skip
-    time.sleep(3.0)
+    _started(p)
+    time.sleep(2.0)
     p.send_signal(signal.SIGTERM)
     stdout, _ = p.communicate(timeout=20)
     assert p.returncode == 0
@@ -230,3 +238,18 @@ def test_relay_end_to_end_and_zeroes_on_pc_link_drop(device: Proc) -> None:
             time.sleep(0.2)
     finally:
         assert relay.stop() == 0
+
+
+def test_sigusr1_is_an_emergency_stop() -> None:
+    p = subprocess.Popen(
+        [*IMRAC, "run", "--device", "virtual", "--controller", "imrac-zn", "--duration", "30",
+         "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
+    )  # fmt: skip
+    _started(p)
+    time.sleep(1.0)
+    p.send_signal(signal.SIGUSR1)
+    stdout, _ = p.communicate(timeout=20)
+    assert p.returncode == 3
+    out = json.loads(stdout)
+    assert out["final_state"] == "fault" and out["faults"][0]["cause"].startswith("emergency stop")

@@ -235,6 +235,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
             (signal.SIGUSR1, on_estop),
         )
     }
+    # From here on Ctrl-C / SIGTERM stop the motors and SIGUSR1 is an e-stop.
+    print(
+        f"imrac run: {args.controller} on {device.description} at {args.rate:g} Hz "
+        "(Ctrl-C stops, SIGUSR1 is an emergency stop)",
+        file=sys.stderr,
+        flush=True,
+    )
     try:
         if recorder is not None:
             recorder.set_gain_names(gain_names(plan["controller"]))
