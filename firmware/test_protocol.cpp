@@ -155,6 +155,18 @@ std::string hex(const uint8_t* p, size_t n) {
   return out;
 }
 
+// CRC-16/X-25 one bit at a time (no table, no final xor), LSB first, reflected poly 0x8408.
+uint16_t crc_register(const uint8_t* p, size_t n, uint16_t crc = 0xFFFF) {
+  for (size_t i = 0; i < n; ++i) {
+    for (int k = 0; k < 8; ++k) {
+      const bool feedback = ((crc ^ (p[i] >> k)) & 1) != 0;
+      crc = static_cast<uint16_t>(crc >> 1);
+      if (feedback) crc ^= 0x8408;
+    }
+  }
+  return crc;
+}
+
 int checks = 0;
 int failures = 0;
 
@@ -239,6 +251,37 @@ int main(int argc, char** argv) {
   for (const Json& c : root["crc"].arr) {
     const std::vector<uint8_t> data = unhex(c["data"].str);
     check(crc16(data.data(), data.size()) == c["crc"].num, "crc16 of " + c["data"].str);
+  }
+
+  // The table against the bitwise register: every entry (one byte from init 0xFFFF), then
+  // pseudo-random buffers; and RFC 1662's good-FCS residue 0xF0B8 over data + FCS (low byte first).
+  {
+    const uint8_t check_data[] = {'1', '2', '3', '4', '5', '6', '7', '8', '9'};
+    check(crc16(check_data, sizeof check_data) == 0x906E, "crc16 check value 0x906E");
+    uint8_t buf[66];
+    uint32_t x = 12345;
+    bool table_ok = true;
+    bool residue_ok = true;
+    for (int t = 0; t < 600; ++t) {
+      size_t n = 1;
+      if (t < 256) {
+        buf[0] = static_cast<uint8_t>(t);
+      } else {
+        x = x * 1103515245u + 12345u;
+        n = (x >> 16) % 64;
+        for (size_t i = 0; i < n; ++i) {
+          x = x * 1103515245u + 12345u;
+          buf[i] = static_cast<uint8_t>(x >> 24);
+        }
+      }
+      const uint16_t c = crc16(buf, n);
+      table_ok = table_ok && c == static_cast<uint16_t>(crc_register(buf, n) ^ 0xFFFF);
+      buf[n] = static_cast<uint8_t>(c);
+      buf[n + 1] = static_cast<uint8_t>(c >> 8);
+      residue_ok = residue_ok && crc_register(buf, n + 2) == 0xF0B8;
+    }
+    check(table_ok, "crc16 agrees with the bitwise register");
+    check(residue_ok, "crc16 good-FCS residue 0xF0B8");
   }
 
   for (const Json& c : root["cobs"].arr) {

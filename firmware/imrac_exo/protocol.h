@@ -5,7 +5,7 @@
 // src/imrac/hw/protocol.py; shared test vectors: tests/vectors/protocol_vectors.json.
 //
 // Frame on the wire: COBS(version u8 | type u8 | seq u16 LE | payload | crc16 u16 LE) 0x00,
-// CRC-16/CCITT-FALSE over version..payload.
+// CRC-16/X-25 over version..payload (see crc16 below).
 #ifndef IMRAC_PROTOCOL_H
 #define IMRAC_PROTOCOL_H
 
@@ -74,6 +74,10 @@ struct Message {
   Status status;    // valid if type == MSG_STATUS
 };
 
+// CRC-16/X-25, a.k.a. CRC-16/IBM-SDLC: the HDLC/PPP FCS-16 of RFC 1662. Poly 0x1021 reflected
+// (0x8408), init 0xFFFF, refin/refout, xorout 0xFFFF; check value crc16("123456789") = 0x906E.
+// Sent low byte first, which matches the UART's LSB-first bit order, so every error burst of up to
+// 16 bits on the line is detected. Table-driven (table in flash on the AVR).
 uint16_t crc16(const uint8_t* data, size_t n);
 
 // Canonical COBS without delimiter. `out` needs n + n / 254 + 1 bytes. Returns bytes written.

@@ -4,8 +4,10 @@ A frame on the wire is ``COBS(version | type | seq | payload | crc16) 0x00``:
 
 - ``version`` (u8) is :data:`VERSION`; ``type`` (u8) is a :class:`MsgType`; ``seq`` (u16,
   little-endian) is the sender's sequence number;
-- ``crc16`` (u16, little-endian) is CRC-16/CCITT-FALSE (:func:`crc16`) over ``version`` up to the
-  end of the payload;
+- ``crc16`` (u16, little-endian) is CRC-16/X-25, the HDLC/PPP FCS-16 of RFC 1662 (:func:`crc16`),
+  over ``version`` up to the end of the payload; it reads bits LSB first, in the UART's order,
+  so it detects every error burst of up to 16 line bits in the unstuffed frame (see
+  :func:`crc16` for the limit that stuffing sets);
 - the whole is COBS-stuffed (:func:`cobs_encode`) so that ``0x00`` only ever delimits frames.
 
 Host → MCU: :class:`Command` (duty and direction per motor, enable flag) and :class:`Heartbeat`.
@@ -17,7 +19,7 @@ Examples
 --------
 >>> frame = encode(Heartbeat(), seq=7)
 >>> frame.hex()
-'0401020703830500'
+'0401020703d51800'
 >>> decode(frame)
 Packet(seq=7, message=Heartbeat())
 """
@@ -243,18 +245,28 @@ _HEAD = struct.Struct("<BBH")
 def _make_crc_table() -> tuple[int, ...]:
     table = []
     for byte in range(256):
-        c = byte << 8
+        c = byte
         for _ in range(8):
-            c = ((c << 1) ^ 0x1021) if c & 0x8000 else (c << 1)
-        table.append(c & 0xFFFF)
+            c = (c >> 1) ^ 0x8408 if c & 1 else c >> 1
+        table.append(c)
     return tuple(table)
 
 
 _CRC_TABLE: Final = _make_crc_table()
+"""``_CRC_TABLE[i]``: the reflected register after shifting byte ``i`` through it (poly 0x8408)."""
 
 
 def crc16(data: bytes) -> int:
-    """CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, not reflected, xorout 0.
+    """CRC-16/X-25 (also CRC-16/IBM-SDLC): the FCS-16 of HDLC and of PPP, RFC 1662 appendix C.2.
+
+    Poly 0x1021 reflected (0x8408: bits are taken LSB first, as a UART sends them), init
+    0xFFFF, refin and refout true, xorout 0xFFFF; check value 0x906E for ``b"123456789"`` (the
+    CRC catalogue's "check"). Table-driven, with RFC 1662's ``fcstab``. A frame carries the CRC
+    low byte first, which puts its bits on the line in the order the register holds them, so
+    every error burst of up to 16 bits in the unstuffed frame, in line order, is detected (a
+    burst over a COBS code byte is not such a burst: see ``docs/protocol.md``). Running the
+    register (without the final xor) over the data and then the two CRC bytes leaves RFC 1662's
+    "good FCS" residue 0xF0B8, so ``crc16(data + crc_bytes)`` is ``0xF0B8 ^ 0xFFFF``.
 
     Parameters
     ----------
@@ -269,13 +281,15 @@ def crc16(data: bytes) -> int:
     Examples
     --------
     >>> hex(crc16(b"123456789"))
-    '0x29b1'
+    '0x906e'
+    >>> hex(crc16(b"123456789" + (0x906E).to_bytes(2, "little")) ^ 0xFFFF)
+    '0xf0b8'
     """
     crc = 0xFFFF
     table = _CRC_TABLE
     for b in data:
-        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ b]
-    return crc
+        crc = (crc >> 8) ^ table[(crc ^ b) & 0xFF]
+    return crc ^ 0xFFFF
 
 
 def cobs_encode(data: bytes) -> bytes:
@@ -458,10 +472,10 @@ def decode(frame: bytes) -> Packet:
 
     Examples
     --------
-    >>> decode(bytes.fromhex("0401020703830600"))
+    >>> decode(bytes.fromhex("0401020703d51900"))
     Traceback (most recent call last):
     ...
-    imrac.hw.protocol.ProtocolError: crc: received 0x0683, computed 0x0583
+    imrac.hw.protocol.ProtocolError: crc: received 0x19d5, computed 0x18d5
     """
     data = bytes(frame)
     if data.endswith(b"\x00"):
