@@ -346,7 +346,9 @@ def test_delayed_frames_show_in_the_round_trip() -> None:
 def test_adaptive_gain_beyond_bounds_stops() -> None:
     cfg = SafetyConfig(max_gain=5.0)  # the IMRAC-ZN hip gain K starts at 8.5
     rep, _spy, _, _ = run(walk(0.5), safety=SafetyLayer(4, cfg))
-    assert rep.final_state == "fault" and rep.faults[0]["cause"].startswith("adaptive gain K")
+    assert rep.final_state == "fault" and rep.faults[0]["cause"].startswith(
+        "adaptive gain left_hip_K"
+    )
     assert rep.samples == 1
 
 
@@ -356,3 +358,26 @@ def test_controller_period_must_match_the_rate() -> None:
     with pytest.raises(ValueError, match="does not match"):
         run_realtime(dev, controller(), walk(0.1), SafetyLayer(4), LoopConfig(rate_hz=500),
                      clock=clock)  # fmt: skip
+
+
+def test_default_run_walks_a_minute_where_the_plain_mit_rule_faults() -> None:
+    # `imrac run` uses the robust MIT rule unless --plain-mit: on the quantised 1 kHz loop the
+    # plain rule lets Λ drift until the derivative term chatters (docs/adaptive.md).
+    from imrac.cli import build_parser
+    from imrac.cli_runtime import _build_run
+
+    def plan(*extra: str) -> dict[str, Any]:
+        args = build_parser().parse_args(
+            ["run", "--device", "virtual", "--controller", "imrac-zn", "--duration", "60", *extra]
+        )
+        return _build_run(args)
+
+    robust = plan()
+    rep, spy, _, _ = run(robust["reference"], robust["controller"])
+    assert rep.final_state == "completed" and rep.samples == 60_000, rep.faults
+    assert rep.tracking["hip"]["rms"] < 0.01 and rep.tracking["knee"]["rms"] < 0.03
+    assert_limits_and_zero_after_fault(spy, None)
+    plain = plan("--plain-mit")
+    rep, _, _, _ = run(plain["reference"], plain["controller"])
+    assert rep.final_state == "fault" and "rad/s" in rep.faults[0]["cause"]
+    assert 20.0 < rep.faults[0]["t_s"] < 60.0

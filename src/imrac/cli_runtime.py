@@ -119,10 +119,20 @@ def _build_run(args: argparse.Namespace) -> dict[str, Any]:
         raise RuntimeUsageError("--duration longer than 24 h")
     n_gains = len(PAPER_INITIAL_GAINS[family]["hip"])
     init = _gains(args.gains, n_gains) if args.gains else None
+    kw: dict[str, Any] = {}
+    if not args.plain_mit:
+        # On a worn device the MIT rule runs with its robust modifications by default: the
+        # plain rule lets Λ drift on the quantised loop until the derivative gain chatters
+        # (IMRAC-ZN faults on overspeed after ~38 s at half amplitude; docs/adaptive.md).
+        from .adaptive import AdaptiveOptions
+        from .tuning import default_bounds
+
+        box = default_bounds("pd" if family == "amiri2023" else "pid")
+        kw["options"] = AdaptiveOptions.robust(box.lower, box.upper)
     try:
         cfg = GaitExperiment(
             family=family, controllers=(args.controller,), dt=dt, stride_s=args.stride,
-            amplitude=args.amplitude, duration_s=duration, initial_gains=init,
+            amplitude=args.amplitude, duration_s=duration, initial_gains=init, **kw,
         )  # fmt: skip
         ctrls, used, _ = joint_controllers(cfg, args.controller)
     except ExperimentError as exc:
@@ -189,6 +199,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise RuntimeUsageError(f"--counts-per-rev must be positive, got {args.counts_per_rev}")
     plan = _build_run(args)
     safety = SafetyLayer(4, plan["safety"])
+    if args.realtime:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+        except (OSError, AttributeError) as exc:
+            raise RuntimeUsageError(f"--realtime: cannot switch to SCHED_FIFO: {exc}") from None
     # The device first: a port that does not open is bad input, and nothing is recorded.
     try:
         device = open_device(args.device, counts_per_rev=args.counts_per_rev)
@@ -205,6 +220,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             "trajectory": plan["trajectory"],
             "patient_id": args.patient_id,
             "settings": {
+                "robust_mit": not args.plain_mit,
                 "stride_s": args.stride,
                 "amplitude": args.amplitude,
                 "initial_gains": plan["initial_gains"],
@@ -259,6 +275,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out["family"] = plan["family"]
     out["initial_gains"] = plan["initial_gains"]
     out["trajectory"] = plan["trajectory"]
+    out["robust_mit"] = not args.plain_mit
     if recorder is not None:
         recorder.close(report.final_state, out)
         out["session_id"] = recorder.session_id
@@ -435,6 +452,10 @@ def add_runtime_parsers(sub: Any) -> None:
     r.add_argument("--max-speed", type=_number("--max-speed", 0), default=10.0,
                    help="joint speed limit, rad/s")  # fmt: skip
     r.add_argument("--link-timeout-ms", type=_number("--link-timeout-ms", 0), default=50.0)
+    r.add_argument("--plain-mit", action="store_true",
+                   help="the papers' MIT rule without the robust modifications")  # fmt: skip
+    r.add_argument("--realtime", action="store_true",
+                   help="run the loop under SCHED_FIFO (needs the privilege)")  # fmt: skip
     r.add_argument("--record", metavar="DB", help="session store: SQLite path or database URL")
     r.add_argument("--patient-id", type=int, help="patient the session belongs to")
     r.add_argument("--json", action="store_true", help="print one JSON object")

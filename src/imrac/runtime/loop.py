@@ -18,6 +18,7 @@ zero, drivers disabled, before :func:`run_realtime` returns.
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import threading
@@ -154,16 +155,41 @@ class RunReport:
         return out
 
 
-def _gains(controller: Any, state: Any) -> dict[str, Any]:
+def _gain_reader(controller: Any) -> tuple[list[str], Callable[[Any], FloatArray]]:
+    """Names of the adaptive gains and a cheap reader of them from the controller's state.
+
+    For a :class:`~imrac.control.PerJoint` of adaptive controllers the gains are read straight
+    from each joint's state vector; otherwise from ``probe`` (without the reference model's
+    output ``theta_m``, which is not a gain)."""
+    subs = getattr(controller, "controllers", None)
+    if subs and len(subs) == NUM_MOTORS and all(hasattr(c, "gain_names") for c in subs):
+        names = [f"{JOINTS[j]}_{n}" for j, c in enumerate(subs) for n in c.gain_names]
+
+        def read(state: Any) -> FloatArray:
+            return np.concatenate([np.asarray(s.gains).reshape(-1) for s in state])
+
+        return names, read
     probe = getattr(controller, "probe", None)
     if probe is None:
-        return {}
-    # theta_m is the reference model's output, not a gain.
-    return {n: g for n, g in sorted(probe(state).items()) if n != "theta_m"}
+        return [], lambda _state: np.zeros(0)
+    first = {
+        n: np.atleast_1d(np.asarray(v, dtype=float))
+        for n, v in sorted(probe(controller.initial_state((NUM_MOTORS,))).items())
+        if n != "theta_m"
+    }
+    names = [f"{n}[{j}]" for n, v in first.items() for j in range(v.size)]
+
+    def read_probe(state: Any) -> FloatArray:
+        g = probe(state)
+        if not first:
+            return np.zeros(0)
+        return np.concatenate([np.atleast_1d(np.asarray(g[n], dtype=float)) for n in first])
+
+    return names, read_probe
 
 
 def gain_names(controller: Any) -> list[str]:
-    """Names of the gains :func:`run_realtime` records each period, e.g. ``K[0]``.
+    """Names of the gains :func:`run_realtime` records each period, e.g. ``left_hip_K``.
 
     Examples
     --------
@@ -171,8 +197,7 @@ def gain_names(controller: Any) -> list[str]:
     >>> gain_names(PerJoint([PD(1.0, 2.0)] * 4))
     []
     """
-    g = _gains(controller, controller.initial_state((NUM_MOTORS,)))
-    return [f"{n}[{j}]" for n, v in g.items() for j in range(np.atleast_1d(v).size)]
+    return _gain_reader(controller)[0]
 
 
 def _percentiles(x: list[float] | FloatArray) -> dict[str, float]:
@@ -273,7 +298,7 @@ def run_realtime(
     stale = 0
     max_v = 0.0
     final = "completed"
-    names = gain_names(controller)
+    names, read_gains = _gain_reader(controller)
 
     def log_events(start: int) -> int:
         for ev in safety.events[start:]:
@@ -302,13 +327,8 @@ def run_realtime(
         final = "no_device"
         safety.fault(0.0, Fault.LINK, str(exc))
     k = 0
-    # Another Python thread (the recorder, a web server) holding the GIL would delay a period
-    # by up to the switch interval (5 ms by default): ask for it back within 100 µs.
-    switch = sys.getswitchinterval()
-    sys.setswitchinterval(1e-4)
     if latest is not None:
         state = controller.initial_state((NUM_MOTORS,))
-        t0 = clock.now()
         last_start = None
         # Before the first command the MCU's watchdog is (rightly) tripped; only a bit that
         # rises later is a fault.
@@ -316,6 +336,17 @@ def run_realtime(
         # The MCU's clock, unwrapped (its u32 µs counter wraps every 71.6 min).
         mcu_us = latest.status.t_us
         mcu_s = 0.0
+        # Another Python thread (the recorder, a web server) holding the GIL would delay a period
+        # by up to the switch interval (5 ms by default): ask for it back within 100 µs.
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(1e-4)
+        # A generation-2 collection stalls a period for a millisecond or more: freeze what exists,
+        # collect nothing during the run, catch up afterwards.
+        gc_was_on = gc.isenabled()
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        t0 = clock.now()
         try:
             while k < n_total:
                 deadline = t0 + k * period
@@ -351,12 +382,9 @@ def run_realtime(
                 q = latest.angles_rad
                 r = ref[k]
                 u, state = controller.step(state, r, q)
-                gains = _gains(controller, state)
-                gain_vec = np.concatenate(
-                    [np.atleast_1d(np.asarray(v, dtype=float)) for v in gains.values()]
-                ) if gains else np.zeros(0)  # fmt: skip
-                if gains:
-                    safety.check_gains(t, gains)
+                gain_vec = read_gains(state)
+                if names:
+                    safety.check_gains(t, gain_vec, names)
                 if got or k == 0:
                     decision = safety.check(t, u, q, measured_at=mcu_s)
                 else:
@@ -399,7 +427,10 @@ def run_realtime(
                     device.send_zero()
                 except LinkError:
                     break
-    sys.setswitchinterval(switch)
+            sys.setswitchinterval(switch)
+            gc.unfreeze()
+            if gc_was_on:
+                gc.enable()
     if final == "completed" and safety.faults != Fault.NONE:
         final = "fault"
     logged = log_events(logged)

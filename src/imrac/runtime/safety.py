@@ -22,6 +22,7 @@ the voltage that may actually be applied:
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -155,10 +156,8 @@ class SafetyLayer:
     events: list[SafetyEvent] = field(default_factory=list, init=False)
     _latched: Fault = field(default=Fault.NONE, init=False)
     _last_t: float | None = field(default=None, init=False)
-    _last_angle: FloatArray | None = field(default=None, init=False)
     _last_tm: float | None = field(default=None, init=False)
-    _last_v: FloatArray | None = field(default=None, init=False)
-    _soft_since: FloatArray | None = field(default=None, init=False)
+    _last_angle_list: list[float] | None = field(default=None, init=False)
     _warned: Warning_ = field(default=Warning_.NONE, init=False)
 
     def __post_init__(self) -> None:
@@ -170,10 +169,10 @@ class SafetyLayer:
             lo, hi = lim.limits("hip" if j % 2 == 0 else "knee")
             lows.append(lo)
             highs.append(hi)
-        self._lo = np.array(lows)
-        self._hi = np.array(highs)
-        self._soft_since = np.full(self.n_joints, np.nan)
-        self._last_v = np.zeros(self.n_joints)
+        self._lo_list: list[float] = [float(x) for x in lows]
+        self._hi_list: list[float] = [float(x) for x in highs]
+        self._soft_since_list: list[float | None] = [None] * self.n_joints
+        self._last_v_list: list[float] = [0.0] * self.n_joints
 
     @property
     def faults(self) -> Fault:
@@ -183,7 +182,7 @@ class SafetyLayer:
     @property
     def soft_limits_rad(self) -> tuple[FloatArray, FloatArray]:
         """(lower, upper) soft limit per joint, rad (the range of motion)."""
-        return self._lo.copy(), self._hi.copy()
+        return np.array(self._lo_list), np.array(self._hi_list)
 
     def fault(self, t: float, flags: Fault, cause: str) -> None:
         """Latch ``flags`` now, logging ``cause`` (used by the runtime for link and MCU faults)."""
@@ -201,9 +200,9 @@ class SafetyLayer:
         self._latched = Fault.NONE
         self._last_t = None
         self._last_tm = None
-        self._last_angle = None
-        self._last_v = np.zeros(self.n_joints)
-        self._soft_since = np.full(self.n_joints, np.nan)
+        self._last_angle_list = None
+        self._last_v_list = [0.0] * self.n_joints
+        self._soft_since_list = [None] * self.n_joints
         self._warned = Warning_.NONE
 
     def _warn(self, t: float, flags: Warning_, cause: str) -> None:
@@ -211,19 +210,31 @@ class SafetyLayer:
         if flags & ~self._warned:
             self.events.append(SafetyEvent(float(t), "warning", int(flags), cause))
 
-    def check_gains(self, t: float, gains: dict[str, ArrayLike]) -> Fault:
-        """Fault unless every adaptive gain is finite and within ``±max_gain``."""
-        for name, value in gains.items():
-            g = np.asarray(value, dtype=float)
-            if not np.all(np.isfinite(g)):
+    def check_gains(
+        self, t: float, gains: dict[str, ArrayLike] | ArrayLike, names: list[str] | None = None
+    ) -> Fault:
+        """Fault unless every adaptive gain is finite and within ``±max_gain``.
+
+        ``gains`` is ``{name: values}``, or a flat vector with its ``names``.
+        """
+        if isinstance(gains, dict):
+            items = [
+                (name, float(g))
+                for name, value in gains.items()
+                for g in np.asarray(value, dtype=float).reshape(-1).tolist()
+            ]
+        else:
+            flat = np.asarray(gains, dtype=float).reshape(-1).tolist()
+            labels = names if names is not None else [f"[{i}]" for i in range(len(flat))]
+            items = list(zip(labels, flat, strict=True))
+        limit = self.config.max_gain
+        for name, g in items:
+            if not math.isfinite(g):
                 self.fault(t, Fault.GAIN_BOUND, f"adaptive gain {name} is not finite")
-            elif np.any(np.abs(g) > self.config.max_gain):
-                worst = float(g.flat[int(np.argmax(np.abs(g)))])
-                self.fault(
-                    t,
-                    Fault.GAIN_BOUND,
-                    f"adaptive gain {name} = {worst:.4g} beyond ±{self.config.max_gain:g}",
-                )
+                break
+            if abs(g) > limit:
+                self.fault(t, Fault.GAIN_BOUND, f"adaptive gain {name} = {g:.4g} beyond ±{limit:g}")
+                break
         return self._latched
 
     def check(
@@ -249,46 +260,60 @@ class SafetyLayer:
             whose host arrival times are microseconds apart but whose sampling times are
             milliseconds apart.  Default ``t``.
         """
-        u = np.asarray(command_v, dtype=float).reshape(-1)
-        q = np.asarray(angle_rad, dtype=float).reshape(-1)
-        if u.size != self.n_joints or q.size != self.n_joints:
-            raise ValueError(f"expected {self.n_joints} commands and angles")
+        # Plain floats over a handful of joints: a dozen numpy calls on 4-element arrays cost
+        # ~50 µs a period, this ~10 µs.
+        u = np.asarray(command_v, dtype=float).reshape(-1).tolist()
+        q = np.asarray(angle_rad, dtype=float).reshape(-1).tolist()
+        n = self.n_joints
+        if len(u) != n or len(q) != n:
+            raise ValueError(f"expected {n} commands and angles")
         cfg = self.config
+        lo, hi = self._lo_list, self._hi_list
         warn = Warning_.NONE
         prev_t = self._last_t
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(q)) and np.isfinite(t)):
-            what = "time" if not np.isfinite(t) else "measurement" if not np.all(
-                np.isfinite(q)) else "command"  # fmt: skip
+        isfinite = math.isfinite
+        if not (all(map(isfinite, u)) and all(map(isfinite, q)) and isfinite(t)):
+            what = (
+                "time" if not isfinite(t)
+                else "measurement" if not all(map(isfinite, q)) else "command"
+            )  # fmt: skip
             self.fault(t, Fault.NON_FINITE, f"non-finite {what}")
         else:
-            hard = (q < self._lo - cfg.margin_rad) | (q > self._hi + cfg.margin_rad)
-            if np.any(hard):
-                j = int(np.argmax(hard))
-                self.fault(
-                    t,
-                    Fault.RANGE_OF_MOTION,
-                    f"joint {j} at {q[j]:.3f} rad beyond its hard limit "
-                    f"[{self._lo[j] - cfg.margin_rad:.3f}, {self._hi[j] + cfg.margin_rad:.3f}]",
-                )
-            soft = (q < self._lo) | (q > self._hi)
-            assert self._soft_since is not None
-            self._soft_since = np.where(
-                soft, np.where(np.isnan(self._soft_since), t, self._soft_since), np.nan
-            )
-            if np.any(soft):
-                warn |= Warning_.SOFT_LIMIT
-                j = int(np.argmax(soft))
-                self._warn(
-                    t, Warning_.SOFT_LIMIT, f"joint {j} at {q[j]:.3f} rad beyond its soft limit"
-                )
-                overdue = soft & (t - self._soft_since > cfg.soft_limit_s)
-                if np.any(overdue):
-                    j = int(np.argmax(overdue))
+            m = cfg.margin_rad
+            for j in range(n):
+                if q[j] < lo[j] - m or q[j] > hi[j] + m:
                     self.fault(
                         t,
                         Fault.RANGE_OF_MOTION,
-                        f"joint {j} beyond its soft limit for more than {cfg.soft_limit_s:g} s",
+                        f"joint {j} at {q[j]:.3f} rad beyond its hard limit "
+                        f"[{lo[j] - m:.3f}, {hi[j] + m:.3f}]",
                     )
+                    break
+            since = self._soft_since_list
+            first_soft = -1
+            for j in range(n):
+                if q[j] < lo[j] or q[j] > hi[j]:
+                    if since[j] is None:
+                        since[j] = t
+                    if first_soft < 0:
+                        first_soft = j
+                else:
+                    since[j] = None
+            if first_soft >= 0:
+                warn |= Warning_.SOFT_LIMIT
+                j = first_soft
+                self._warn(
+                    t, Warning_.SOFT_LIMIT, f"joint {j} at {q[j]:.3f} rad beyond its soft limit"
+                )
+                for j in range(n):
+                    sj = since[j]
+                    if sj is not None and t - sj > cfg.soft_limit_s:
+                        self.fault(
+                            t,
+                            Fault.RANGE_OF_MOTION,
+                            f"joint {j} beyond its soft limit for more than {cfg.soft_limit_s:g} s",
+                        )
+                        break
             tm = t if measured_at is None else float(measured_at)
             if self._last_t is not None:
                 gap = t - self._last_t
@@ -296,43 +321,50 @@ class SafetyLayer:
                     self.fault(
                         t, Fault.STALE_MEASUREMENT, f"no fresh measurement for {gap * 1e3:.1f} ms"
                     )
-            if self._last_tm is not None and self._last_angle is not None:
+            last_q = self._last_angle_list
+            if self._last_tm is not None and last_q is not None:
                 dtm = tm - self._last_tm
                 if dtm > 0:
-                    speed = np.abs(q - self._last_angle) / dtm
-                    if np.any(speed > cfg.max_speed_rad_s):
-                        j = int(np.argmax(speed))
-                        self.fault(
-                            t,
-                            Fault.OVERSPEED,
-                            f"joint {j} at {speed[j]:.1f} rad/s beyond {cfg.max_speed_rad_s:g}",
-                        )
+                    for j in range(n):
+                        speed = abs(q[j] - last_q[j]) / dtm
+                        if speed > cfg.max_speed_rad_s:
+                            self.fault(
+                                t,
+                                Fault.OVERSPEED,
+                                f"joint {j} at {speed:.1f} rad/s beyond {cfg.max_speed_rad_s:g}",
+                            )
+                            break
             self._last_t = t
             if self._last_tm is None or tm > self._last_tm:
                 self._last_tm = tm
-                self._last_angle = q.copy()
-        zero = np.zeros(self.n_joints)
-        no = np.zeros(self.n_joints, dtype=bool)
+                self._last_angle_list = q
         if self._latched != Fault.NONE:
-            self._last_v = zero
+            self._last_v_list = [0.0] * n
             self._warned = warn
-            return SafetyDecision(zero, self._latched, no, warn)
-        v = np.clip(u, -cfg.v_max, cfg.v_max)
-        # Beyond a soft limit, cut the push outward (positive voltage flexes: raises the angle).
-        outward = ((q >= self._hi) & (v > 0)) | ((q <= self._lo) & (v < 0))
-        v = np.where(outward, 0.0, v)
-        assert self._last_v is not None
+            return SafetyDecision(np.zeros(n), self._latched, np.zeros(n, dtype=bool), warn)
+        vmax = cfg.v_max
         # The first sample after a reset has no previous time: it may rise by one millisecond's
         # worth of slew from 0 V.
-        gap = 1e-3 if prev_t is None or not np.isfinite(prev_t) else max(t - prev_t, 0.0)
+        gap = 1e-3 if prev_t is None or not isfinite(prev_t) else max(t - prev_t, 0.0)
         dv = cfg.slew_v_per_s * gap
-        step = v - self._last_v
-        if np.any(np.abs(step) > dv):
-            warn |= Warning_.SLEW
-            v = self._last_v + np.clip(step, -dv, dv)
-        self._last_v = v
+        last_v = self._last_v_list
+        v = []
+        outward = []
+        for j in range(n):
+            vj = min(max(u[j], -vmax), vmax)
+            # Beyond a soft limit, cut the push outward (positive voltage flexes the joint).
+            out = (q[j] >= hi[j] and vj > 0) or (q[j] <= lo[j] and vj < 0)
+            if out:
+                vj = 0.0
+            step = vj - last_v[j]
+            if step > dv or step < -dv:
+                warn |= Warning_.SLEW
+                vj = last_v[j] + (dv if step > 0 else -dv)
+            v.append(vj)
+            outward.append(out)
+        self._last_v_list = v
         self._warned = warn
-        return SafetyDecision(v, Fault.NONE, outward, warn)
+        return SafetyDecision(np.array(v), Fault.NONE, np.array(outward), warn)
 
     def check_timeout(self, t: float) -> SafetyDecision:
         """Called when no measurement arrived: faults once the watchdog time has passed."""
@@ -343,9 +375,9 @@ class SafetyLayer:
                 f"no measurement for {(t - self._last_t) * 1e3:.1f} ms (link timeout)",
             )
         zero = np.zeros(self.n_joints)
-        if self._latched == Fault.NONE and self._last_v is not None:
+        if self._latched == Fault.NONE:
             # Hold the last safe output while within the timeout (the MCU holds it anyway).
             return SafetyDecision(
-                self._last_v.copy(), Fault.NONE, np.zeros(self.n_joints, dtype=bool)
+                np.array(self._last_v_list), Fault.NONE, np.zeros(self.n_joints, dtype=bool)
             )
         return SafetyDecision(zero, self._latched, np.zeros(self.n_joints, dtype=bool))
