@@ -1,0 +1,27 @@
+"""System identification: joint models ``b / a(s)`` from recorded voltage and angle."""
+
+from ._data import IdentificationData, IdentificationError, parse_identification_csv
+from ._estimate import (
+    IDENTIFY_METHODS,
+    IdentificationResult,
+    ResidualAnalysis,
+    fit_percent,
+    identify,
+)
+from ._excite import EXCITATION_SIGNALS, excitation_signal
+from ._model import MAX_ORDER, ModelStructure
+
+__all__ = [
+    "EXCITATION_SIGNALS",
+    "IDENTIFY_METHODS",
+    "MAX_ORDER",
+    "IdentificationData",
+    "IdentificationError",
+    "IdentificationResult",
+    "ModelStructure",
+    "ResidualAnalysis",
+    "excitation_signal",
+    "fit_percent",
+    "identify",
+    "parse_identification_csv",
+]

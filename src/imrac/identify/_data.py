@@ -1,0 +1,209 @@
+"""Identification records: time, motor voltage, joint angle — validated before any fitting."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["IdentificationData", "IdentificationError", "parse_identification_csv"]
+
+MIN_SAMPLES = 200
+"""Fewest samples worth identifying a third-order model from."""
+
+
+class IdentificationError(ValueError):
+    """A record or setting that cannot be identified from."""
+
+    __module__ = "imrac.identify"
+
+
+@dataclass(frozen=True)
+class IdentificationData:
+    """A uniformly sampled record of motor voltage and joint angle.
+
+    Parameters
+    ----------
+    t_s : array_like (T,)
+        Sample times, s: strictly increasing and uniform (within 1 % of the median step).
+    voltage_v : array_like (T,)
+        Motor voltage held from each sample to the next, V.
+    angle_rad : array_like (T,)
+        Joint angle at each sample, rad.
+    v_max : float
+        Supply voltage: samples at ``±v_max`` are saturated.
+
+    Raises
+    ------
+    IdentificationError
+        Non-finite values, non-monotonic time, gaps, too few samples, a constant input or a
+        saturated one (nothing to identify), or a constant output.
+
+    Examples
+    --------
+    >>> t = np.arange(1000) * 1e-3
+    >>> d = IdentificationData(t, np.sign(np.sin(7 * t)), np.sin(t))
+    >>> round(d.dt, 6), d.n_samples
+    (0.001, 1000)
+    """
+
+    t_s: FloatArray
+    voltage_v: FloatArray
+    angle_rad: FloatArray
+    v_max: float = 12.0
+
+    def __post_init__(self) -> None:
+        arrays = {}
+        for name in ("t_s", "voltage_v", "angle_rad"):
+            a = np.asarray(getattr(self, name), dtype=float).reshape(-1)
+            arrays[name] = a
+        t, u, y = arrays["t_s"], arrays["voltage_v"], arrays["angle_rad"]
+        if not (t.size == u.size == y.size):
+            raise IdentificationError(
+                f"columns differ in length: t {t.size}, voltage {u.size}, angle {y.size}"
+            )
+        if t.size < MIN_SAMPLES:
+            raise IdentificationError(
+                f"record too short: {t.size} samples, at least {MIN_SAMPLES} needed"
+            )
+        for name, a in arrays.items():
+            bad = np.flatnonzero(~np.isfinite(a))
+            if bad.size:
+                raise IdentificationError(f"{name} is not finite at sample {int(bad[0])}")
+        dt = np.diff(t)
+        if np.any(dt <= 0):
+            k = int(np.flatnonzero(dt <= 0)[0])
+            raise IdentificationError(
+                f"time is not strictly increasing at sample {k + 1} "
+                f"({t[k]:g} s then {t[k + 1]:g} s)"
+            )
+        step = float(np.median(dt))
+        off = np.flatnonzero(np.abs(dt - step) > 0.01 * step)
+        if off.size:
+            k = int(off[0])
+            raise IdentificationError(
+                f"time is not uniformly sampled: gap of {dt[k]:g} s after {t[k]:g} s "
+                f"(the step is {step:g} s); resample the record or cut it at the gap"
+            )
+        if np.ptp(u) == 0:
+            raise IdentificationError("the voltage is constant: nothing to identify")
+        if not (math.isfinite(self.v_max) and self.v_max > 0):
+            raise IdentificationError(f"v_max must be positive, got {self.v_max!r}")
+        saturated = np.mean(np.abs(u) >= 0.999 * self.v_max)
+        if saturated > 0.5:
+            raise IdentificationError(
+                f"the voltage is saturated at ±{self.v_max:g} V in {saturated:.0%} of the samples:"
+                " the input does not excite the joint linearly; lower the amplitude"
+            )
+        if np.ptp(y) == 0:
+            raise IdentificationError("the angle never changes: nothing to identify")
+        for name, a in arrays.items():
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def dt(self) -> float:
+        """Sample period, s."""
+        return float((self.t_s[-1] - self.t_s[0]) / (self.t_s.size - 1))
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples."""
+        return int(self.t_s.size)
+
+    def split(self, validate: float) -> tuple[IdentificationData, IdentificationData | None]:
+        """(estimation, validation) parts: the last ``validate`` share is held back."""
+        if not (0.0 <= validate < 1.0):
+            raise IdentificationError(f"validation share must be in [0, 1), got {validate!r}")
+        if validate == 0:
+            return self, None
+        n_est = round(self.n_samples * (1.0 - validate))
+        if n_est < MIN_SAMPLES or self.n_samples - n_est < MIN_SAMPLES // 2:
+            raise IdentificationError(
+                f"record of {self.n_samples} samples too short to hold back {validate:.0%} "
+                "for validation"
+            )
+        est = IdentificationData(self.t_s[:n_est], self.voltage_v[:n_est],
+                                 self.angle_rad[:n_est], self.v_max)  # fmt: skip
+        return est, None if n_est == self.n_samples else IdentificationData(
+            self.t_s, self.voltage_v, self.angle_rad, self.v_max
+        )
+
+
+def _columns(header: list[str]) -> tuple[int, int | tuple[int, int], int, bool]:
+    names = [h.strip().lower() for h in header]
+    if "t_s" not in names:
+        raise IdentificationError(f"CSV header must name t_s, got {header}")
+    ti = names.index("t_s")
+    if "voltage_v" in names:
+        ui: int | tuple[int, int] = names.index("voltage_v")
+    elif "duty" in names and "direction" in names:
+        ui = (names.index("duty"), names.index("direction"))
+    else:
+        raise IdentificationError("CSV header must name voltage_v (or duty and direction)")
+    if "angle_rad" in names:
+        return ti, ui, names.index("angle_rad"), False
+    if "angle_deg" in names:
+        return ti, ui, names.index("angle_deg"), True
+    raise IdentificationError("CSV header must name angle_rad or angle_deg")
+
+
+def parse_identification_csv(
+    text: str, *, v_max: float = 12.0, label: str = "CSV"
+) -> IdentificationData:
+    """A record from CSV text: header ``t_s,voltage_v,angle_rad`` (or ``angle_deg``; or
+    ``duty,direction`` for the voltage: ``duty`` 0–255, ``direction`` 1 = negative).
+
+    Blank lines and lines starting with ``#`` are skipped.  The caller reads the file: the
+    numerics do no I/O.
+
+    Examples
+    --------
+    >>> rows = "\\n".join(f"{k * 1e-3},{(-1) ** (k // 50)},{k * 1e-4}" for k in range(300))
+    >>> parse_identification_csv("t_s,voltage_v,angle_rad\\n" + rows).n_samples
+    300
+    """
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise IdentificationError(f"{label} is empty")
+    rows = list(csv.reader(io.StringIO("\n".join(lines))))
+    ti, ui, yi, deg = _columns(rows[0])
+    width = len(rows[0])
+    t, u, y = [], [], []
+    for n, row in enumerate(rows[1:], start=2):
+        if len(row) != width:
+            raise IdentificationError(f"{label} line {n}: {len(row)} cells, header has {width}")
+        try:
+            t.append(float(row[ti]))
+            if isinstance(ui, tuple):
+                duty, direction = float(row[ui[0]]), float(row[ui[1]])
+                if not (0 <= duty <= 255) or direction not in (0.0, 1.0):
+                    raise IdentificationError(
+                        f"{label} line {n}: duty must be 0–255 and direction 0 or 1"
+                    )
+                u.append((-1.0 if direction else 1.0) * duty / 255.0 * v_max)
+            else:
+                u.append(float(row[ui]))
+            y.append(float(row[yi]))
+        except ValueError as exc:
+            if isinstance(exc, IdentificationError):
+                raise
+            raise IdentificationError(f"{label} line {n}: not a number in {row}") from None
+    angle = np.asarray(y)
+    return IdentificationData(
+        np.asarray(t), np.asarray(u), np.radians(angle) if deg else angle, v_max
+    )
+
+
+def as_data(t_s: ArrayLike, voltage_v: ArrayLike, angle_rad: ArrayLike) -> IdentificationData:
+    """Shorthand for :class:`IdentificationData` with the default supply."""
+    return IdentificationData(
+        np.asarray(t_s, dtype=float), np.asarray(voltage_v, dtype=float),
+        np.asarray(angle_rad, dtype=float),
+    )  # fmt: skip

@@ -1,0 +1,117 @@
+"""Excitation signals for identification, and an open-loop "controller" that plays one.
+
+The player has the same explicit-state ``step`` as every controller, so ``imrac excite`` runs
+it through the real-time loop and its safety layer unchanged: range-of-motion limits, speed
+limit, clamp and slew apply to an excitation as to any command.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._data import IdentificationError
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["EXCITATION_SIGNALS", "ExcitationPlayer", "excitation_signal"]
+
+EXCITATION_SIGNALS: tuple[str, ...] = ("prbs", "chirp", "steps")
+
+
+def excitation_signal(
+    kind: str,
+    amplitude_v: float,
+    duration_s: float,
+    dt: float,
+    rng: np.random.Generator,
+    *,
+    offset_v: float = 0.0,
+    bit_s: float = 0.05,
+    f_lo_hz: float = 0.1,
+    f_hi_hz: float = 10.0,
+    hold_s: tuple[float, float] = (0.2, 1.0),
+) -> FloatArray:
+    """Voltage samples ``offset ± amplitude`` at period ``dt``.
+
+    ``prbs``: random ±1 levels held for ``bit_s`` (a seeded pseudo-random binary sequence);
+    ``chirp``: a logarithmic sine sweep from ``f_lo_hz`` to ``f_hi_hz``; ``steps``: random
+    levels in ``[-1, 1]`` held for a random time within ``hold_s``.  The first and last 5 %
+    are zero so the record starts and ends at rest.
+
+    Examples
+    --------
+    >>> u = excitation_signal("prbs", 0.5, 2.0, 1e-3, np.random.default_rng(0))
+    >>> u.shape, sorted(set(np.round(u[100:1900], 6)))
+    ((2000,), [-0.5, 0.5])
+    """
+    if kind not in EXCITATION_SIGNALS:
+        raise IdentificationError(
+            f"unknown signal {kind!r}; known: {', '.join(EXCITATION_SIGNALS)}"
+        )
+    for name, v in (("amplitude_v", amplitude_v), ("duration_s", duration_s), ("dt", dt)):
+        if not (math.isfinite(v) and v > 0):
+            raise IdentificationError(f"{name} must be positive, got {v!r}")
+    if not math.isfinite(offset_v):
+        raise IdentificationError(f"offset_v must be finite, got {offset_v!r}")
+    n = round(duration_s / dt)
+    if n < 10:
+        raise IdentificationError("duration shorter than ten periods")
+    t = np.arange(n) * dt
+    if kind == "prbs":
+        per = max(1, round(bit_s / dt))
+        bits = rng.integers(0, 2, size=n // per + 1) * 2.0 - 1.0
+        x = np.repeat(bits, per)[:n]
+    elif kind == "chirp":
+        k = math.log(f_hi_hz / f_lo_hz) / duration_s
+        phase = 2 * math.pi * f_lo_hz * (np.exp(k * t) - 1.0) / k
+        x = np.sin(phase)
+    else:
+        x = np.empty(n)
+        i = 0
+        while i < n:
+            hold = max(1, round(rng.uniform(*hold_s) / dt))
+            x[i : i + hold] = rng.uniform(-1.0, 1.0)
+            i += hold
+    x = offset_v + amplitude_v * x
+    edge = max(1, n // 20)
+    x[:edge] = 0.0
+    x[-edge:] = 0.0
+    return np.asarray(x, dtype=float)
+
+
+class ExcitationPlayer:
+    """Plays ``voltage[k]`` on joint ``joint`` of ``n_joints`` (0 V on the others).
+
+    Parameters
+    ----------
+    voltage : ndarray (K,)
+        One sample per control period, V.
+    joint : int
+        Column that receives it.
+    n_joints : int
+    dt : float
+        Control period, s.
+    """
+
+    def __init__(self, voltage: FloatArray, joint: int, n_joints: int, dt: float) -> None:
+        self.voltage = np.asarray(voltage, dtype=float)
+        if not 0 <= joint < n_joints:
+            raise IdentificationError(f"joint {joint} out of range for {n_joints} joints")
+        self.joint = joint
+        self.n_joints = n_joints
+        self.dt = float(dt)
+
+    def initial_state(self, shape: tuple[int, ...]) -> int:
+        """The sample index."""
+        return 0
+
+    def step(self, state: int, reference: Any, measurement: Any) -> tuple[FloatArray, int]:
+        """Next sample (0 V past the end)."""
+        u = np.zeros(self.n_joints)
+        if state < self.voltage.size:
+            u[self.joint] = self.voltage[state]
+        return u, state + 1
