@@ -1,5 +1,5 @@
 """Command line: ``imrac plants``, ``step``, ``tune``, ``reproduce``, ``experiment``, ``run``,
-``virtual-device``, ``relay``, ``sessions``, ``export``, ``demo``.
+``virtual-device``, ``relay``, ``sessions``, ``export``, ``identify``, ``excite``, ``demo``.
 
 Bad input ends with one line on stderr naming what is wrong and exit status 2; nothing is
 written and nothing is simulated past the first error.
@@ -20,6 +20,7 @@ import numpy as np
 
 from .adaptive import AdaptiveError
 from .cli_experiment import ExperimentUsageError, add_experiment_parser
+from .cli_identify import IdentifyUsageError, add_identify_parsers
 from .cli_runtime import RuntimeUsageError, add_runtime_parsers
 from .control import CONTROLLER_GAINS, ControllerError, make_controller, parse_gains
 from .experiments import ExperimentError
@@ -65,10 +66,33 @@ def _finite_float(name: str) -> Any:
     return conv
 
 
+def load_model_file(path_text: str) -> JointModel:
+    """A third-order model saved by ``imrac identify --save`` (JSON with ``b`` and ``a``)."""
+    path = Path(path_text)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise PlantError(f"cannot read model file {path}: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PlantError(f"model file {path} is not JSON: {exc}") from None
+    if not isinstance(doc, dict) or "b" not in doc or "a" not in doc:
+        raise PlantError(f"model file {path} needs keys 'b' and 'a' (as imrac identify saves)")
+    a = doc["a"]
+    if not isinstance(a, list) or len(a) != 4:
+        raise PlantError(f"model file {path}: 'a' must list the 4 coefficients a1..a4")
+    try:
+        values = [float(doc["b"]), *(float(x) for x in a)]
+    except (TypeError, ValueError):
+        raise PlantError(f"model file {path}: coefficients must be numbers") from None
+    return JointModel(*values, name=f"file:{path.name}")
+
+
 def parse_plant(text: str) -> JointModel:
-    """A preset name or five coefficients ``b,a1,a2,a3,a4``."""
+    """A preset name, five coefficients ``b,a1,a2,a3,a4``, or ``file:model.json``."""
     if text in PRESETS:
         return get_preset(text)
+    if text.startswith("file:"):
+        return load_model_file(text[len("file:") :])
     parts = text.split(",")
     if len(parts) == 5:
         values = []
@@ -407,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_plants)
 
     ss = sub.add_parser("step", help="unit-step response and metrics of plant + controller")
-    ss.add_argument("--plant", required=True, help="preset name or b,a1,a2,a3,a4")
+    ss.add_argument("--plant", required=True, help="preset name, b,a1,a2,a3,a4 or file:model.json")
     ss.add_argument("--controller", required=True, type=str.lower, choices=list(CONTROLLER_GAINS))
     ss.add_argument(
         "--gains", required=True, help="e.g. K=1.6017,Lambda=2.1741 or Kp=..,Ki=..,Kd=.."
@@ -430,7 +454,7 @@ def build_parser() -> argparse.ArgumentParser:
     ss.set_defaults(func=_cmd_step)
 
     st = sub.add_parser("tune", help="tune PD/PID gains: Z-N, relay, GA, PSO, DE")
-    st.add_argument("--plant", required=True, help="preset name or b,a1,a2,a3,a4")
+    st.add_argument("--plant", required=True, help="preset name, b,a1,a2,a3,a4 or file:model.json")
     st.add_argument("--method", required=True, type=str.lower, choices=list(METHODS))
     st.add_argument("--controller", type=str.lower, choices=list(CONTROLLER_GAINS), default="pd")
     st.add_argument("--objective", type=str.lower, choices=list(CRITERIA), default="itae")
@@ -456,6 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_experiment_parser(sub, _cmd_experiment)
     add_runtime_parsers(sub)
+    add_identify_parsers(sub)
 
     sd = sub.add_parser("demo", help="main job: presets, step table with the papers' gains, PNG")
     sd.add_argument("--out", default="demo-output", help="output directory for the PNG")
@@ -477,6 +502,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         TuningError,
         ExperimentUsageError,
         RuntimeUsageError,
+        IdentifyUsageError,
         ExperimentError,
         TrajectoryError,
         AdaptiveError,

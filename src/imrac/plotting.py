@@ -216,3 +216,39 @@ def gait_tracking_figure(result: GaitResult) -> Any:
 def close_figure(fig: Any) -> None:
     """Release a figure that will not be saved."""
     _pyplot().close(fig)
+
+
+def identification_figure(result: Any) -> Any:
+    """Measured vs simulated angle (the 2019 paper's Fig 3), the voltage, and the residual
+    autocorrelation with its 99 % bound."""
+    plt = _pyplot()
+    fig, (a1, a2, a3) = plt.subplots(
+        3, 1, figsize=(8, 8), gridspec_kw={"height_ratios": [3, 1.2, 1.2]}
+    )
+    t = result.time
+    split = t[result.n_estimation] if result.n_estimation < t.size else None
+    a1.plot(t, np.degrees(result.measured), lw=1.0, label="measured")
+    a1.plot(t, np.degrees(result.simulated), lw=1.0, ls="--", label="model")
+    if split is not None:
+        for ax in (a1, a2):
+            ax.axvline(split, color="0.4", lw=0.8, ls=":")
+        a1.text(split, a1.get_ylim()[1], " validation", va="top", fontsize="small")
+    a1.set_ylabel("angle [deg]")
+    coef = ", ".join(f"{x:.4g}" for x in result.a)
+    a1.set_title(
+        f"{result.method.upper()}: b = {result.b:.4g}, a = [{coef}]; fit {result.fit_pct:.1f} %"
+    )
+    a1.legend(loc="best", fontsize="small")
+    a2.plot(t, result.voltage, lw=0.8, color="C2")
+    a2.set_ylabel("voltage [V]")
+    a2.set_xlabel("time [s]")
+    r = result.residuals
+    a3.stem(r.lags[1:], r.autocorr[1:], basefmt=" ")
+    a3.axhline(r.bound, color="C3", lw=0.8, ls="--")
+    a3.axhline(-r.bound, color="C3", lw=0.8, ls="--")
+    a3.set_xlabel("lag [samples]")
+    a3.set_ylabel("residual autocorr.")
+    for ax in (a1, a2, a3):
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return fig

@@ -172,7 +172,8 @@ class IdentificationResult:
             raise IdentificationError(
                 f"a joint model is third order; this one is order {self.a.size - 1}"
             )
-        return JointModel(self.b, *(float(x) for x in self.a), name=name)
+        a1, a2, a3, a4 = (float(x) for x in self.a)
+        return JointModel(self.b, a1, a2, a3, a4, name=name)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready result (``imrac identify --json``)."""
@@ -222,7 +223,7 @@ def _filtered(sig: FloatArray, den: FloatArray, order: int, dt: float) -> FloatA
 def _stable_monic(den: FloatArray) -> FloatArray:
     roots = np.roots(den)
     roots = np.where(roots.real >= 0, -np.abs(roots.real) - 1e-6 + 1j * roots.imag, roots)
-    return np.real(np.poly(roots))
+    return np.asarray(np.real(np.poly(roots)), dtype=np.float64)
 
 
 def _srivc(
@@ -234,7 +235,7 @@ def _srivc(
     for lam in (0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0):
         if lam * dt > 0.5:
             break
-        den_f = np.poly(-lam * np.ones(order))
+        den_f = np.asarray(np.poly(-lam * np.ones(order)), dtype=np.float64)
         Y = _filtered(y, den_f, order, dt)
         U = _filtered(u, den_f, order, dt)[0]
         phi = np.column_stack([-Y[k] for k in range(order - 1, -1, -1)] + [U])
@@ -308,16 +309,31 @@ def _sim(params: FloatArray, order: int, u: FloatArray, dt: float) -> FloatArray
     return simulate_open_loop(b[:, None], den, u, dt)
 
 
+def _param_bounds(order: int, dt: float) -> tuple[FloatArray, FloatArray]:
+    """Log-coefficient bounds: no pole beyond the Nyquist frequency ``π / dt`` (the data
+    cannot resolve one), none slower than 1e-6 rad/s; the gain within 1e-9..1e15."""
+    wn = np.pi / dt
+    hi: list[float] = []
+    if order % 2 == 1:
+        hi.append(np.log(wn))
+    while len(hi) < order:
+        hi += [np.log(2.0 * wn), np.log(wn * wn)]
+    lo = [np.log(1e-6)] * order + [np.log(1e-9)]
+    return np.asarray(lo), np.asarray([*hi, np.log(1e15)])
+
+
 def _oe(
     p0: FloatArray, u: FloatArray, y: FloatArray, order: int, dt: float
 ) -> tuple[FloatArray, Any]:
     def residual(p: FloatArray) -> FloatArray:
         return np.asarray(_sim(p, order, u, dt)[0] - y)
 
+    lo, hi = _param_bounds(order, dt)
+    start = np.clip(p0, lo + 1e-9, hi - 1e-9)
     with np.errstate(over="ignore", invalid="ignore"):
         res = scipy.optimize.least_squares(
-            residual, p0, method="trf", x_scale="jac", ftol=1e-14, xtol=1e-14, gtol=1e-14,
-            max_nfev=400,
+            residual, start, method="trf", x_scale="jac", ftol=1e-14, xtol=1e-14, gtol=1e-14,
+            max_nfev=400, bounds=(lo, hi),
         )  # fmt: skip
     return np.asarray(res.x), res
 
@@ -388,7 +404,7 @@ def identify(
     >>> u = np.sign(np.sin(2 * np.pi * 0.7 * t))
     >>> y = simulate_open_loop([2.0], [1.0, 3.0, 2.0], u, 1e-3)[0]    # 2 / (s^2 + 3 s + 2)
     >>> r = identify(IdentificationData(t, u, y), ModelStructure(order=2, fix_a1=1.0))
-    >>> [round(v, 6) for v in r.a], round(r.b, 6)
+    >>> [round(float(v), 6) for v in r.a], round(r.b, 6)
     ([1.0, 3.0, 2.0], 2.0)
     """
     st = structure or ModelStructure()
@@ -423,6 +439,14 @@ def identify(
         b_m, monic = float(bb[0]), den[0]
         stable = True
         details["oe_evaluations"] = int(res.nfev)
+        _, hi = _param_bounds(order, dt)
+        at_bound = bool(np.any(np.isclose(p[:order], hi[:order], rtol=0, atol=1e-6)))
+        details["pole_at_nyquist_bound"] = at_bound
+        if at_bound:
+            details["note"] = (
+                "a pole sits at the Nyquist bound pi/dt: the record does not resolve it (a "
+                "lower order may describe the data as well)"
+            )
     b_rep, a_rep = st.scale(b_m, monic)
     sim_all = simulate_open_loop([b_m], monic, u_all, dt)[0]
     if not np.all(np.isfinite(sim_all)):

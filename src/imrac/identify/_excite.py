@@ -45,7 +45,7 @@ def excitation_signal(
     Examples
     --------
     >>> u = excitation_signal("prbs", 0.5, 2.0, 1e-3, np.random.default_rng(0))
-    >>> u.shape, sorted(set(np.round(u[100:1900], 6)))
+    >>> u.shape, sorted(set(np.round(u[100:1900], 6).tolist()))
     ((2000,), [-0.5, 0.5])
     """
     if kind not in EXCITATION_SIGNALS:
@@ -84,7 +84,9 @@ def excitation_signal(
 
 
 class ExcitationPlayer:
-    """Plays ``voltage[k]`` on joint ``joint`` of ``n_joints`` (0 V on the others).
+    """Plays ``voltage[k]`` on joint ``joint`` of ``n_joints``; the other joints get 0 V, or
+    the output of ``hold`` (a controller over all joints, e.g. a PD at their references) so
+    that they stay put instead of swinging with the excited one.
 
     Parameters
     ----------
@@ -95,23 +97,47 @@ class ExcitationPlayer:
     n_joints : int
     dt : float
         Control period, s.
+    hold : controller, optional
+        Explicit-state controller over all ``n_joints``.
+    closed_loop : bool
+        Add the excitation to the hold controller's output on ``joint`` too (the joint is
+        excited about its reference instead of open loop); the model is then identified from
+        the voltage actually applied, which this records.
     """
 
-    def __init__(self, voltage: FloatArray, joint: int, n_joints: int, dt: float) -> None:
+    def __init__(
+        self,
+        voltage: FloatArray,
+        joint: int,
+        n_joints: int,
+        dt: float,
+        hold: Any = None,
+        closed_loop: bool = False,
+    ) -> None:
         self.voltage = np.asarray(voltage, dtype=float)
         if not 0 <= joint < n_joints:
             raise IdentificationError(f"joint {joint} out of range for {n_joints} joints")
         self.joint = joint
         self.n_joints = n_joints
         self.dt = float(dt)
+        self.hold = hold
+        self.closed_loop = bool(closed_loop) and hold is not None
 
-    def initial_state(self, shape: tuple[int, ...]) -> int:
-        """The sample index."""
-        return 0
+    def initial_state(self, shape: tuple[int, ...]) -> tuple[int, Any]:
+        """The sample index, and the hold controller's state."""
+        return 0, None if self.hold is None else self.hold.initial_state(shape)
 
-    def step(self, state: int, reference: Any, measurement: Any) -> tuple[FloatArray, int]:
+    def step(
+        self, state: tuple[int, Any], reference: Any, measurement: Any
+    ) -> tuple[FloatArray, tuple[int, Any]]:
         """Next sample (0 V past the end)."""
-        u = np.zeros(self.n_joints)
-        if state < self.voltage.size:
-            u[self.joint] = self.voltage[state]
-        return u, state + 1
+        k, hs = state
+        shape = np.shape(measurement)
+        if self.hold is not None:
+            u, hs = self.hold.step(hs, reference, measurement)
+            u = np.array(u, dtype=float).reshape(shape)
+        else:
+            u = np.zeros(shape)
+        e = self.voltage[k] if k < self.voltage.size else 0.0
+        u[..., self.joint] = u[..., self.joint] + e if self.closed_loop else e
+        return u, (k + 1, hs)

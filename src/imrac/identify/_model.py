@@ -78,7 +78,7 @@ def coefficients(params: ArrayLike, order: int) -> tuple[FloatArray, FloatArray]
     Examples
     --------
     >>> b, den = coefficients(np.log([2.0, 3.0, 4.0, 5.0]), 3)   # (s+2)(s^2+3s+4), b = 5
-    >>> den[0].tolist(), float(b[0])
+    >>> den[0].tolist(), round(float(b[0]), 12)
     ([1.0, 5.0, 10.0, 8.0], 5.0)
     """
     p = np.atleast_2d(np.asarray(params, dtype=float))

@@ -8,6 +8,7 @@ from ._closed_loop import (
     sample_times,
     step_costs,
 )
+from ._open_loop import simulate_open_loop
 from ._sampled import LinearJoints, LoopRecord, PlantStepper, ZOHPlant, simulate_loop
 from ._step import MAX_PROBED_DELAY, StepResponse, sampled_loop_poles, step_response
 
@@ -25,6 +26,7 @@ __all__ = [
     "sample_times",
     "sampled_loop_poles",
     "simulate_loop",
+    "simulate_open_loop",
     "step_costs",
     "step_response",
 ]

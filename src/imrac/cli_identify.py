@@ -1,0 +1,336 @@
+"""``imrac identify`` and ``imrac excite`` (CLI adapters of :mod:`imrac.identify`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import tempfile
+import threading
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+
+from .metrics._json import json_value
+
+__all__ = ["IdentifyUsageError", "add_identify_parsers"]
+
+JOINT_INDEX = {"left_hip": 0, "left_knee": 1, "right_hip": 2, "right_knee": 3,
+               "hip": 0, "knee": 1}  # fmt: skip
+
+
+class IdentifyUsageError(Exception):
+    """Bad identification input (one line, exit 2)."""
+
+
+def _number(name: str, lo: float, strict: bool = True) -> Any:
+    def conv(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v) or (v <= lo if strict else v < lo):
+            raise argparse.ArgumentTypeError(
+                f"{name} must be {'>' if strict else '>='} {lo:g}, got {text!r}"
+            )
+        return v
+
+    return conv
+
+
+def _load_data(args: argparse.Namespace) -> Any:
+    from .identify import IdentificationData, IdentificationError, parse_identification_csv
+
+    path = Path(args.data)
+    if not path.is_file():
+        raise IdentifyUsageError(f"--data {path} is not a readable file")
+    if args.session is not None or path.suffix.lower() in (".db", ".sqlite", ".sqlite3"):
+        if args.session is None:
+            raise IdentifyUsageError("--data is a session store: give --session N")
+        from .store import StoreError, load_session
+
+        joint = args.joint
+        if joint not in JOINT_INDEX or joint in ("hip", "knee"):
+            raise IdentifyUsageError(
+                "--joint must be left_hip, left_knee, right_hip or right_knee for a session"
+            )
+        try:
+            rec = load_session(str(path), args.session)
+        except StoreError as exc:
+            raise IdentifyUsageError(str(exc)) from None
+        cols = rec["columns"]
+        rows = rec["rows"]
+        if not rows:
+            raise IdentifyUsageError(f"session {args.session} has no samples")
+        try:
+            t = [r[cols.index("t_s")] for r in rows]
+            v = [r[cols.index(f"voltage_{joint}_v")] for r in rows]
+            y = [r[cols.index(f"measured_{joint}_rad")] for r in rows]
+        except ValueError:
+            raise IdentifyUsageError("the session lacks voltage or angle columns") from None
+        arr = [np.array([np.nan if x is None else x for x in c], dtype=float) for c in (t, v, y)]
+        try:
+            return IdentificationData(*arr)
+        except IdentificationError as exc:
+            raise IdentifyUsageError(f"session {args.session}, {joint}: {exc}") from None
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise IdentifyUsageError(f"cannot read --data {path}: {exc}") from None
+    try:
+        return parse_identification_csv(text, label=path.name)
+    except IdentificationError as exc:
+        raise IdentifyUsageError(f"{path.name}: {exc}") from None
+
+
+def _check_out(flag: str, value: str | None, suffix: str) -> Path | None:
+    if value is None:
+        return None
+    p = Path(value)
+    if p.suffix.lower() != suffix:
+        raise IdentifyUsageError(f"{flag} must name a {suffix} file, got {p.name!r}")
+    if p.is_dir():
+        raise IdentifyUsageError(f"{flag} {p} is a directory")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise IdentifyUsageError(f"{flag}: directory {parent} does not exist or is not writable")
+    return p
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from .identify import IdentificationError, ModelStructure, identify
+
+    plot = _check_out("--plot", args.plot, ".png")
+    save = _check_out("--save", args.save, ".json")
+    fix: float | None
+    if args.fix_a1.strip().lower() == "free":
+        fix = None
+    else:
+        try:
+            fix = float(args.fix_a1)
+        except ValueError:
+            raise IdentifyUsageError(
+                f"--fix-a1 must be a positive number or 'free', got {args.fix_a1!r}"
+            ) from None
+    if not (0.0 <= args.validate < 0.9):
+        raise IdentifyUsageError(f"--validate must be in [0, 0.9), got {args.validate}")
+    if args.seed < 0:
+        raise IdentifyUsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    try:
+        structure = ModelStructure(order=args.order, fix_a1=fix)
+        data = _load_data(args)
+        result = identify(
+            data, structure, method=args.method, validate=args.validate,
+            rng=np.random.default_rng(args.seed),
+        )  # fmt: skip
+    except IdentificationError as exc:
+        raise IdentifyUsageError(str(exc)) from None
+    out = result.to_dict()
+    out["data"] = str(args.data)
+    if save is not None:
+        model = {k: out[k] for k in ("b", "a", "order", "fix_a1", "method", "fit_pct", "stable")}
+        model["ci95"] = out["ci95"]
+        model["dt_s"] = out["dt_s"]
+        model["source"] = str(args.data)
+        _atomic_write(save, json.dumps(json_value(model), indent=2) + "\n")
+    if plot is not None:
+        from .plotting import close_figure, identification_figure, save_figure
+
+        fig = identification_figure(result)
+        save_figure(fig, plot)
+        close_figure(fig)
+    if args.json:
+        print(json.dumps(json_value(out), indent=2))
+        return 0
+    a = ", ".join(f"{x:.6g}" for x in result.a)
+    print(f"{result.method}: b = {result.b:.6g} ± {result.ci95_b:.2g}; a = [{a}]")
+    part = "validation" if result.fit_validation_pct is not None else "estimation"
+    print(
+        f"fit {result.fit_pct:.2f} % ({part}), estimation {result.fit_estimation_pct:.2f} %;"
+        f" stable: {result.stable}"
+    )
+    r = result.residuals
+    print(
+        f"residuals: {r.whiteness_share_outside:.0%} of lags outside the 99 % whiteness bound, "
+        f"{r.xcorr_share_outside:.0%} correlated with the input"
+    )
+    if save is not None:
+        print(f"saved {save} (use it as --plant file:{save})")
+    return 0
+
+
+def _cmd_excite(args: argparse.Namespace) -> int:
+    from .hw.device import DeviceSpecError, open_device, parse_device_spec
+    from .hw.protocol import JOINTS
+    from .hw.transport import LinkError
+    from .identify import IdentificationError
+    from .identify._excite import ExcitationPlayer, excitation_signal
+    from .runtime.loop import LoopConfig, run_realtime
+    from .runtime.safety import SafetyConfig, SafetyLayer
+
+    try:
+        parse_device_spec(args.device)
+    except DeviceSpecError as exc:
+        raise IdentifyUsageError(str(exc)) from None
+    if args.joint not in JOINT_INDEX:
+        raise IdentifyUsageError(f"--joint must be one of {', '.join(JOINT_INDEX)}")
+    out = _check_out("--out", args.out, ".csv")
+    if out is None and args.record is None:
+        raise IdentifyUsageError("give --out FILE.csv and/or --record DB for the recording")
+    if args.offset_v is not None and not math.isfinite(args.offset_v):
+        raise IdentifyUsageError(f"--offset-v must be finite, got {args.offset_v}")
+    if abs(args.offset_v or 0.0) + args.amplitude_v > 12.0:
+        raise IdentifyUsageError("--offset-v + --amplitude-v beyond the 12 V supply")
+    if args.seed < 0:
+        raise IdentifyUsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    j = JOINT_INDEX[args.joint]
+    dt = 1.0 / args.rate
+    offset = args.offset_v
+    if offset is None:
+        # A knee cannot extend past straight: excite it on the flexion side by default.
+        offset = args.amplitude_v if j % 2 == 1 else 0.0
+    try:
+        u = excitation_signal(
+            args.signal, args.amplitude_v, args.duration, dt, np.random.default_rng(args.seed),
+            offset_v=offset, bit_s=args.bit_ms * 1e-3,
+        )  # fmt: skip
+    except IdentificationError as exc:
+        raise IdentifyUsageError(str(exc)) from None
+    try:
+        device = open_device(args.device)
+    except LinkError as exc:
+        raise IdentifyUsageError(str(exc)) from None
+    recorder = None
+    if args.record is not None:
+        from .store import SessionRecorder, StoreError
+
+        try:
+            recorder = SessionRecorder(
+                str(args.record),
+                {"device": args.device, "controller": f"excite:{args.signal}",
+                 "rate_hz": args.rate, "planned_duration_s": args.duration,
+                 "settings": {"joint": args.joint, "amplitude_v": args.amplitude_v,
+                              "offset_v": offset, "seed": args.seed}},
+            )  # fmt: skip
+        except StoreError as exc:
+            device.close()
+            raise IdentifyUsageError(str(exc)) from None
+    stop = threading.Event()
+
+    def on_stop(signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    old = {s: signal.signal(s, on_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    rows: list[tuple[float, float, float]] = []
+
+    def keep(s: Any) -> None:
+        # Nominal sample times: each voltage is held for one period, which is what the model
+        # assumes; the loop's own start times carry its jitter.
+        rows.append((s.k * dt, float(s.voltage_v[j]), float(s.measured_rad[j])))
+
+    # The other joints are held at their rest angle by a Ziegler-Nichols PD of the family's
+    # models, so they do not swing with the excited one (and out of their range of motion).
+    from .control import PD, PerJoint
+    from .plants import preset_family
+    from .stability import ultimate_gain
+    from .tuning import zn_pd_gains
+
+    family = str(parse_device_spec(args.device)[1].get("family", "amiri2023"))
+    models = preset_family(family)
+    holds = []
+    for name in ("hip", "knee", "hip", "knee"):
+        m = models[name]
+        ku, tu, _ = ultimate_gain(m.num, m.den)
+        g = zn_pd_gains(float(ku), float(tu))
+        holds.append(PD(g["K"], g["Lambda"], dt=dt))
+    hold = PerJoint(holds)
+    # Held posture: hips at 0, knees slightly flexed, clear of the knee's 0 rad stop.
+    knee_hold = math.radians(args.knee_hold_deg)
+    posture = np.array([0.0, knee_hold, 0.0, knee_hold])
+
+    try:
+        report = run_realtime(
+            device, ExcitationPlayer(u, j, 4, dt, hold=hold, closed_loop=args.closed_loop),
+            np.tile(posture, (u.size, 1)),
+            SafetyLayer(4, SafetyConfig()), LoopConfig(rate_hz=args.rate), recorder=recorder,
+            stop=stop, on_sample=keep,
+        )  # fmt: skip
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        device.close()
+    summary = report.to_dict()
+    summary.update(joint=args.joint, signal=args.signal, amplitude_v=args.amplitude_v,
+                   offset_v=offset, samples_recorded=len(rows))  # fmt: skip
+    if recorder is not None:
+        recorder.close(report.final_state, summary)
+        summary["session_id"] = recorder.session_id
+    if out is not None and rows:
+        # The voltage recorded is the one applied: the safety layer may have cut it at a limit.
+        text = "t_s,voltage_v,angle_rad\n" + "".join(
+            f"{t:.6f},{v:.6f},{y:.9f}\n" for t, v, y in rows
+        )
+        _atomic_write(out, text)
+        summary["out"] = str(out)
+    if args.json:
+        print(json.dumps(json_value(summary), indent=2))
+    else:
+        print(
+            f"{report.final_state}: {len(rows)} samples of {args.signal} on {JOINTS[j]} "
+            f"({args.amplitude_v:g} V about {offset:g} V)"
+            + (f" -> {out}" if out is not None and rows else "")
+        )
+        for f in report.faults:
+            print(f"fault at {f['t_s']:.3f} s: {f['cause']}")
+    return 3 if report.final_state in ("fault", "no_device") else 0
+
+
+def add_identify_parsers(sub: Any) -> None:
+    """Register ``identify`` and ``excite``."""
+    from .identify import EXCITATION_SIGNALS, IDENTIFY_METHODS
+
+    p = sub.add_parser("identify", help="identify b/(a1 s^3+...+a4) from voltage and angle")
+    p.add_argument("--data", required=True, help="CSV (t_s,voltage_v,angle_rad|deg) or session DB")
+    p.add_argument("--session", type=int, help="session id when --data is a session store")
+    p.add_argument("--joint", default="left_hip", help="joint of a session (left_hip, ...)")
+    p.add_argument("--order", type=int, default=3, help="model order (1..5)")
+    p.add_argument("--fix-a1", default="0.001", help="leading coefficient, or 'free'")
+    p.add_argument("--method", type=str.lower, choices=list(IDENTIFY_METHODS), default="oe")
+    p.add_argument("--validate", type=float, default=0.3, help="share held back (at the end)")
+    p.add_argument("--seed", type=int, default=0, help="ga/pso/de seed")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", metavar="FILE.png")
+    p.add_argument("--save", metavar="model.json", help="save the model (use as file:model.json)")
+    p.set_defaults(func=_cmd_identify)
+
+    e = sub.add_parser("excite", help="open-loop voltage excitation through the safety layer")
+    e.add_argument("--device", default="virtual", help="virtual | serial:PORT[@BAUD] | tcp://..")
+    e.add_argument("--joint", default="left_hip", help="left_hip, left_knee, right_hip, ...")
+    e.add_argument("--signal", type=str.lower, choices=list(EXCITATION_SIGNALS), default="prbs")
+    e.add_argument("--amplitude-v", type=_number("--amplitude-v", 0), default=0.047,
+                   help="V (default one 8-bit PWM step)")  # fmt: skip
+    e.add_argument("--offset-v", type=float, help="V (default 0; the knee: the amplitude)")
+    e.add_argument("--duration", type=_number("--duration", 0), default=30.0, help="s")
+    e.add_argument("--rate", type=_number("--rate", 0), default=1000.0, help="Hz")
+    e.add_argument("--bit-ms", type=_number("--bit-ms", 0), default=200.0, help="PRBS bit, ms")
+    e.add_argument("--closed-loop", action="store_true",
+                   help="excite about the hold controller's output (for joints that an open-loop"
+                        " excitation drives out of range)")  # fmt: skip
+    e.add_argument("--knee-hold-deg", type=float, default=20.0,
+                   help="knee angle the hold controller keeps, deg")  # fmt: skip
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--out", metavar="FILE.csv", help="t_s,voltage_v,angle_rad for identify")
+    e.add_argument("--record", metavar="DB", help="also record the session")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=_cmd_excite)
