@@ -84,6 +84,8 @@ def add_experiment_parser(sub: Any, handler: Any) -> None:
     kinds = se.add_subparsers(dest="experiment", required=True, parser_class=type(se))
     g = kinds.add_parser("gait", help="walk with MRAC / IMRAC-ZN / IMRAC / PD / PID")
     g.add_argument("--plant", default="amiri2023", help="joint-model family: amiri2023|amiri2019")
+    g.add_argument("--hip-model", help="hip model instead of the family's: preset, b,a1..a4, file:")
+    g.add_argument("--knee-model", help="knee model instead of the family's (as --hip-model)")
     g.add_argument("--truth", choices=["nonlinear", "linear"], default="nonlinear")
     g.add_argument("--controllers", default="mrac,imrac-zn,imrac")
     g.add_argument("--duration", type=_positive("--duration"), default=78.0, help="s")
@@ -100,6 +102,22 @@ def add_experiment_parser(sub: Any, handler: Any) -> None:
     g.add_argument("--json", action="store_true", help="print one JSON object")
     g.add_argument("--out", help="directory for stats.json and the figures")
     g.set_defaults(func=handler)
+
+
+def joint_model_args(args: argparse.Namespace) -> dict[str, Any]:
+    """``--hip-model`` / ``--knee-model`` as JointModels (presets, coefficients, ``file:``)."""
+    from .cli import parse_plant
+    from .plants import PlantError
+
+    out: dict[str, Any] = {}
+    for joint in ("hip", "knee"):
+        text = getattr(args, f"{joint}_model", None)
+        if text:
+            try:
+                out[joint] = parse_plant(text)
+            except PlantError as exc:
+                raise ExperimentUsageError(f"--{joint}-model: {exc}") from None
+    return out
 
 
 def build_config(args: argparse.Namespace) -> GaitExperiment:
@@ -133,6 +151,9 @@ def build_config(args: argparse.Namespace) -> GaitExperiment:
     if args.reference_model:
         rm = args.reference_model.strip()
         kw["reference_model"] = rm if rm in ("2019", "2023") else _model(rm)
+    models = joint_model_args(args)
+    if models:
+        kw["models"] = models
     return GaitExperiment(
         family=args.plant, truth=args.truth, controllers=controllers, reference=reference,
         stride_s=args.stride, amplitude=args.amplitude, duration_s=args.duration,

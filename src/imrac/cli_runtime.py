@@ -129,6 +129,14 @@ def _build_run(args: argparse.Namespace) -> dict[str, Any]:
 
         box = default_bounds("pd" if family == "amiri2023" else "pid")
         kw["options"] = AdaptiveOptions.robust(box.lower, box.upper)
+    from .cli_experiment import ExperimentUsageError, joint_model_args
+
+    try:
+        models = joint_model_args(args)
+    except ExperimentUsageError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    if models:
+        kw["models"] = models
     try:
         cfg = GaitExperiment(
             family=family, controllers=(args.controller,), dt=dt, stride_s=args.stride,
@@ -185,6 +193,7 @@ def _build_run(args: argparse.Namespace) -> dict[str, Any]:
         "reference": ref,
         "trajectory": description,
         "safety": safety_cfg,
+        "models": models,
     }
 
 
@@ -205,8 +214,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         except (OSError, AttributeError) as exc:
             raise RuntimeUsageError(f"--realtime: cannot switch to SCHED_FIFO: {exc}") from None
     # The device first: a port that does not open is bad input, and nothing is recorded.
+    exo = None
+    if plan["kind"] == "virtual" and plan["models"]:
+        from .hw.virtual import VirtualExoskeleton
+
+        # The virtual leg is built from the same (identified) models as the controllers.
+        exo = VirtualExoskeleton(plan["family"], models=plan["models"])
     try:
-        device = open_device(args.device, counts_per_rev=args.counts_per_rev)
+        device = open_device(args.device, counts_per_rev=args.counts_per_rev, exo=exo)
     except LinkError as exc:
         raise RuntimeUsageError(str(exc)) from None
     recorder = None
@@ -448,6 +463,8 @@ def add_runtime_parsers(sub: Any) -> None:
     r.add_argument("--amplitude", type=_number("--amplitude", 0, 1.5, strict=False), default=0.5,
                    help="share of the normal range of motion")  # fmt: skip
     r.add_argument("--gains", help="initial gains, e.g. hip=5.34,19.9;knee=2.77,8.92")
+    r.add_argument("--hip-model", help="hip model instead of the family's: preset, b,a1..a4, file:")
+    r.add_argument("--knee-model", help="knee model instead of the family's (as --hip-model)")
     r.add_argument("--counts-per-rev", type=int, default=8192, help="encoder counts per rev")
     r.add_argument("--max-speed", type=_number("--max-speed", 0), default=10.0,
                    help="joint speed limit, rad/s")  # fmt: skip

@@ -115,6 +115,10 @@ class GaitExperiment:
         multi-sine at the stride frequency and its first harmonics.
     seed : int
         Seeds noise and disturbance.
+    models : dict, optional
+        ``{"hip": JointModel, "knee": JointModel}`` replacing the family's presets (either
+        key may be left out): identified models for the controllers' reference models, the
+        Ziegler-Nichols gains and the virtual leg.
     """
 
     family: str = "amiri2023"
@@ -134,6 +138,15 @@ class GaitExperiment:
     delay_samples: int = 1
     disturbance_nm: float = 0.5
     seed: int = 0
+    models: dict[str, JointModel] | None = None
+
+    def joint_models(self) -> dict[str, JointModel]:
+        """``{"hip", "knee"}`` models: the family's presets unless ``models`` replaces one or
+        both (e.g. identified ones); the adaptive law and default gains still follow the
+        family."""
+        out = dict(preset_family(self.family))
+        out.update(self.models or {})
+        return out
 
     def __post_init__(self) -> None:
         if self.family not in PAPER_INITIAL_GAINS:
@@ -155,6 +168,9 @@ class GaitExperiment:
                 raise ExperimentError(f"{name} must be positive, got {v!r}")
         if self.seed < 0:
             raise ExperimentError("seed must be a non-negative integer")
+        for key, m in (self.models or {}).items():
+            if key not in JOINTS or not isinstance(m, JointModel):
+                raise ExperimentError(f"models: expected hip/knee JointModels, got {key!r}")
         if isinstance(self.reference_model, str):
             if self.reference_model not in ("2019", "2023"):
                 raise ExperimentError(
@@ -351,7 +367,7 @@ def joint_controllers(
     """
     if name not in CONTROLLERS:
         raise ExperimentError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
-    models = preset_family(cfg.family)
+    models = cfg.joint_models()
     inits = cfg.initial_gains or PAPER_INITIAL_GAINS[cfg.family]
     rates = cfg.rates or {j: DEFAULT_RATES[cfg.family] for j in JOINTS}
     for j in JOINTS:
@@ -384,7 +400,7 @@ def run_gait_experiment(cfg: GaitExperiment | None = None) -> GaitResult:
     ['hip', 'knee']
     """
     cfg = cfg or GaitExperiment()
-    models = preset_family(cfg.family)
+    models = cfg.joint_models()
     ref = cfg.reference
     if ref is None:
         ref = gait_reference(

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..plants._joint import preset_family
+from ..plants._joint import JointModel, preset_family
 from ..plants._leg import Exoskeleton, virtual_leg
 from .firmware_model import FirmwareModel
 from .protocol import FrameReader, encode
@@ -33,6 +33,8 @@ class VirtualExoskeleton:
         Simulation period, s (the motor voltage is held over it, like the PWM driver).
     firmware : FirmwareModel, optional
         Default: 50 ms watchdog, 8192 counts per revolution, 12 V.
+    models : dict, optional
+        ``{"hip", "knee"}`` joint models replacing the family's (e.g. identified ones).
 
     Examples
     --------
@@ -44,9 +46,13 @@ class VirtualExoskeleton:
     """
 
     def __init__(
-        self, family: str = "amiri2023", dt: float = 1e-3, firmware: FirmwareModel | None = None
+        self,
+        family: str = "amiri2023",
+        dt: float = 1e-3,
+        firmware: FirmwareModel | None = None,
+        models: dict[str, JointModel] | None = None,
     ) -> None:
-        models = preset_family(family)
+        models = {**preset_family(family), **(models or {})}
         self._stepper = Exoskeleton(virtual_leg(models["hip"], models["knee"])).discretize(dt)
         self.dt = float(dt)
         self.firmware = firmware if firmware is not None else FirmwareModel()
