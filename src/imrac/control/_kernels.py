@@ -171,13 +171,24 @@ def _model_block(P: FloatArray, m0: int, nm: int) -> tuple[FloatArray, FloatArra
 
 
 @njit(cache=True)
-def _mit2023(P: FloatArray, S: FloatArray, r: float, y: float) -> float:
-    dt, tf, umax = P[0], P[1], P[2]
+def mit2023_unpack(
+    P: FloatArray,
+) -> tuple[float, float, float, float, float, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The 2023 law's parameters out of its row ``P`` (once per plant in long loops)."""
     nm = int(P[3])
-    rates = P[4:6]
     o0 = 6
     opt = P[o0 : o0 + N_OPT_FIXED + 3 * 2]
     Ad, Bd, C = _model_block(P, o0 + N_OPT_FIXED + 3 * 2, nm)
+    return P[0], P[1], P[2], P[4], P[5], opt, Ad, Bd, C
+
+
+@njit(cache=True)
+def mit2023_core(
+    dt: float, tf: float, umax: float, rate_k: float, rate_lam: float, opt: FloatArray,
+    Ad: FloatArray, Bd: FloatArray, C: FloatArray, S: FloatArray, r: float, y: float,
+) -> float:  # fmt: skip
+    """One sample of the 2023 law from unpacked parameters; ``S`` updated in place."""
+    nm = C.size
     xm = S[6 : 6 + nm]
     theta_m = _filter_out(C, xm)
     err = y - theta_m
@@ -186,12 +197,18 @@ def _mit2023(P: FloatArray, S: FloatArray, r: float, y: float) -> float:
     u = pid_core(k, 0.0, k * lam, S[2:5], e, dt, tf, umax)
     reg = theta_m * err
     _robust(
-        S[0:2], -rates[0] * dt * reg, -rates[1] * dt * reg, 0.0, err, theta_m * theta_m, u,
+        S[0:2], -rate_k * dt * reg, -rate_lam * dt * reg, 0.0, err, theta_m * theta_m, u,
         opt, umax, dt,
     )  # fmt: skip
     S[5] = theta_m
     _filter_advance(Ad, Bd, xm, r)
     return u
+
+
+@njit(cache=True)
+def _mit2023(P: FloatArray, S: FloatArray, r: float, y: float) -> float:
+    dt, tf, umax, rk, rl, opt, Ad, Bd, C = mit2023_unpack(P)
+    return mit2023_core(dt, tf, umax, rk, rl, opt, Ad, Bd, C, S, r, y)
 
 
 @njit(cache=True)

@@ -27,6 +27,24 @@ __all__ = ["compiled_loop"]
 
 
 @njit(cache=True)
+def actuate(u: float, v_max: float, pwm_full: float) -> float:
+    """Voltage the driver applies for command ``u``: saturation, then PWM quantisation."""
+    if v_max < np.inf:
+        vv = min(max(u, -v_max), v_max)
+        if pwm_full > 0.0:
+            duty = np.rint(abs(vv) / v_max * pwm_full)
+            return float(-(duty / pwm_full * v_max) if vv < 0.0 else duty / pwm_full * v_max)
+        return float(vv)
+    return float(u)
+
+
+@njit(cache=True)
+def quantise(angle: float, q: float) -> float:
+    """Encoder reading of ``angle`` with resolution ``q`` rad (0: none)."""
+    return float(np.floor(angle / q) * q) if q > 0.0 else angle
+
+
+@njit(cache=True)
 def _loop(
     kind: int, Ad: FloatArray, Bu: FloatArray, Bt: FloatArray, has_bt: bool,
     leg_c: FloatArray, leg_lock: int, leg_h: float, leg_steps: int, x0: FloatArray,
@@ -67,16 +85,11 @@ def _loop(
                     for d in range(delay - 1):
                         buf[d, b, j] = buf[d + 1, b, j]
                     buf[delay - 1, b, j] = th[b, j]
-                y = np.floor(seen / q) * q if q > 0.0 else seen
+                y = quantise(seen, q)
                 if has_noise:
                     y = y + noise[k, b, j]
                 u = controller_step(codes[b, j], P[b, j], S[b, j], ref[k, b, j], y)
-                vv = u
-                if v_max < np.inf:
-                    vv = min(max(u, -v_max), v_max)
-                    if pwm_full > 0.0:
-                        duty = np.rint(abs(vv) / v_max * pwm_full)
-                        vv = -(duty / pwm_full * v_max) if vv < 0.0 else duty / pwm_full * v_max
+                vv = actuate(u, v_max, pwm_full)
                 v[b, j] = vv
                 angle[k, b, j] = th[b, j]
                 meas[k, b, j] = y

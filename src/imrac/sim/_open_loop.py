@@ -63,7 +63,7 @@ def simulate_open_loop(num: ArrayLike, den: ArrayLike, u: ArrayLike, dt: float) 
     Examples
     --------
     >>> y = simulate_open_loop([1.0], [1.0, 1.0], [1.0] * 4, 0.5)   # 1/(s+1), unit step
-    >>> [round(v, 6) for v in y[0]]
+    >>> [round(float(v), 6) for v in y[0]]
     [0.0, 0.393469, 0.632121, 0.77687]
     """
     if not (np.isfinite(dt) and dt > 0):
