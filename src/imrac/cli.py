@@ -1,5 +1,6 @@
 """Command line: ``imrac plants``, ``step``, ``tune``, ``reproduce``, ``experiment``, ``run``,
-``virtual-device``, ``relay``, ``sessions``, ``export``, ``identify``, ``excite``, ``demo``.
+``virtual-device``, ``relay``, ``sessions``, ``export``, ``identify``, ``excite``, ``campaign``,
+``demo``.
 
 Bad input ends with one line on stderr naming what is wrong and exit status 2; nothing is
 written and nothing is simulated past the first error.
@@ -19,6 +20,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .adaptive import AdaptiveError
+from .cli_campaign import CampaignUsageError, add_campaign_parser
 from .cli_experiment import ExperimentUsageError, add_experiment_parser
 from .cli_identify import IdentifyUsageError, add_identify_parsers
 from .cli_runtime import RuntimeUsageError, add_runtime_parsers
@@ -481,6 +483,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_experiment_parser(sub, _cmd_experiment)
     add_runtime_parsers(sub)
     add_identify_parsers(sub)
+    add_campaign_parser(sub)
 
     sd = sub.add_parser("demo", help="main job: presets, step table with the papers' gains, PNG")
     sd.add_argument("--out", default="demo-output", help="output directory for the PNG")
@@ -503,6 +506,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ExperimentUsageError,
         RuntimeUsageError,
         IdentifyUsageError,
+        CampaignUsageError,
         ExperimentError,
         TrajectoryError,
         AdaptiveError,

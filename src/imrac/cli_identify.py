@@ -21,6 +21,11 @@ __all__ = ["IdentifyUsageError", "add_identify_parsers"]
 
 JOINT_INDEX = {"left_hip": 0, "left_knee": 1, "right_hip": 2, "right_knee": 3,
                "hip": 0, "knee": 1}  # fmt: skip
+SETTLE_S = 2.0
+"""``imrac excite``: time the hold controller gets to bring the other joints to their posture
+before the excitation starts (their start-up transient moves the excited joint through the
+leg's coupling: a disturbance the model cannot explain).  Not in ``--out``; in the session,
+marked by ``settings["lead_in_samples"]``."""
 
 
 class IdentifyUsageError(Exception):
@@ -61,13 +66,30 @@ def _load_data(args: argparse.Namespace) -> Any:
         try:
             rec = load_session(str(path), args.session)
         except StoreError as exc:
-            raise IdentifyUsageError(str(exc)) from None
+            # sqlalchemy's messages end in a "(Background on this error ...)" line.
+            raise IdentifyUsageError(str(exc).splitlines()[0]) from None
         cols = rec["columns"]
         rows = rec["rows"]
         if not rows:
             raise IdentifyUsageError(f"session {args.session} has no samples")
+        rate = rec["session"].get("rate_hz")
         try:
-            t = [r[cols.index("t_s")] for r in rows]
+            settings = json.loads(rec["session"].get("settings") or "{}")
+            lead = int(settings.get("lead_in_samples", 0)) if isinstance(settings, dict) else 0
+        except (TypeError, ValueError):
+            lead = 0
+        ki = cols.index("k")
+        rows = [r for r in rows if r[ki] >= lead]
+        if not rows:
+            raise IdentifyUsageError(f"session {args.session} has no samples")
+        try:
+            # Nominal sample times k / rate (as `imrac excite --out` writes them): each voltage
+            # is held for one period, which is what the model assumes; the recorded t_s are
+            # the loop's start times and carry its jitter (never uniform within 1 %).
+            if rate:
+                t = [(r[ki] - lead) / float(rate) for r in rows]
+            else:
+                t = [r[cols.index("t_s")] for r in rows]
             v = [r[cols.index(f"voltage_{joint}_v")] for r in rows]
             y = [r[cols.index(f"measured_{joint}_rad")] for r in rows]
         except ValueError:
@@ -84,7 +106,10 @@ def _load_data(args: argparse.Namespace) -> Any:
     try:
         return parse_identification_csv(text, label=path.name)
     except IdentificationError as exc:
-        raise IdentifyUsageError(f"{path.name}: {exc}") from None
+        msg = str(exc)  # the parser's own line errors already start with the file name
+        if not msg.startswith(path.name):
+            msg = f"{path.name}: {msg}"
+        raise IdentifyUsageError(msg) from None
 
 
 def _check_out(flag: str, value: str | None, suffix: str) -> Path | None:
@@ -207,6 +232,8 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         )  # fmt: skip
     except IdentificationError as exc:
         raise IdentifyUsageError(str(exc)) from None
+    lead = round(SETTLE_S / dt)
+    u = np.concatenate([np.zeros(lead), u])
     try:
         device = open_device(args.device)
     except LinkError as exc:
@@ -219,13 +246,14 @@ def _cmd_excite(args: argparse.Namespace) -> int:
             recorder = SessionRecorder(
                 str(args.record),
                 {"device": args.device, "controller": f"excite:{args.signal}",
-                 "rate_hz": args.rate, "planned_duration_s": args.duration,
+                 "rate_hz": args.rate, "planned_duration_s": u.size * dt,
                  "settings": {"joint": args.joint, "amplitude_v": args.amplitude_v,
-                              "offset_v": offset, "seed": args.seed}},
+                              "offset_v": offset, "seed": args.seed,
+                              "lead_in_samples": lead}},
             )  # fmt: skip
         except StoreError as exc:
             device.close()
-            raise IdentifyUsageError(str(exc)) from None
+            raise IdentifyUsageError(str(exc).splitlines()[0]) from None
     stop = threading.Event()
 
     def on_stop(signum: int, _frame: FrameType | None) -> None:
@@ -237,7 +265,8 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     def keep(s: Any) -> None:
         # Nominal sample times: each voltage is held for one period, which is what the model
         # assumes; the loop's own start times carry its jitter.
-        rows.append((s.k * dt, float(s.voltage_v[j]), float(s.measured_rad[j])))
+        if s.k >= lead:  # after the hold's settling lead-in
+            rows.append(((s.k - lead) * dt, float(s.voltage_v[j]), float(s.measured_rad[j])))
 
     # The other joints are held at their rest angle by a Ziegler-Nichols PD of the family's
     # models, so they do not swing with the excited one (and out of their range of motion).
@@ -278,9 +307,8 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         summary["session_id"] = recorder.session_id
     if out is not None and rows:
         # The voltage recorded is the one applied: the safety layer may have cut it at a limit.
-        text = "t_s,voltage_v,angle_rad\n" + "".join(
-            f"{t:.6f},{v:.6f},{y:.9f}\n" for t, v, y in rows
-        )
+        # Shortest round-trip digits: the file holds exactly the session's values.
+        text = "t_s,voltage_v,angle_rad\n" + "".join(f"{t:.6f},{v!r},{y!r}\n" for t, v, y in rows)
         _atomic_write(out, text)
         summary["out"] = str(out)
     if args.json:

@@ -252,3 +252,39 @@ def identification_figure(result: Any) -> Any:
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
     return fig
+
+
+def campaign_figures(result: Any) -> dict[str, Any]:
+    """``rms_hist`` (RMS distribution per controller and joint) and ``rms_box`` (box plots)."""
+    plt = _pyplot()
+    joints = ("hip", "knee")
+    ctrls = list(result.spec.controllers)
+    figs: dict[str, Any] = {}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, j in zip(axes, joints, strict=True):
+        for c in ctrls:
+            v = result.table.get(f"{c}_{j}_rms")
+            if v is None:
+                continue
+            v = np.asarray(v)[np.isfinite(v)]
+            if v.size:
+                ax.hist(np.degrees(v), bins=40, alpha=0.5, label=c)
+        ax.set_xlabel(f"{j} tracking RMS [deg]")
+        ax.set_ylabel("plants")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small")
+    fig.suptitle(f"{result.summary['n_plants']} perturbed plants (±{result.spec.perturb:g})")
+    fig.tight_layout()
+    figs["rms_hist"] = fig
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, j in zip(axes, joints, strict=True):
+        data = []
+        for c in ctrls:
+            v = np.asarray(result.table.get(f"{c}_{j}_rms", np.zeros(0)))
+            data.append(np.degrees(v[np.isfinite(v)]))
+        ax.boxplot(data, tick_labels=ctrls, showfliers=True)
+        ax.set_ylabel(f"{j} tracking RMS [deg]")
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    figs["rms_box"] = fig
+    return figs

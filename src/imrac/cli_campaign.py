@@ -1,0 +1,97 @@
+"""``imrac campaign``: robustness over perturbed plants (CLI adapter of :mod:`imrac.campaign`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from .metrics._json import json_value
+
+__all__ = ["CampaignUsageError", "add_campaign_parser"]
+
+
+class CampaignUsageError(Exception):
+    """Bad campaign input (one line, exit 2)."""
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from .campaign import CampaignError, CampaignSpec, run_campaign
+    from .experiments import ExperimentError, parse_controllers
+
+    try:
+        controllers = parse_controllers(args.controllers)
+    except ExperimentError as exc:
+        raise CampaignUsageError(str(exc)) from None
+    for name in ("perturb", "duration", "noise_std_rad"):
+        v = getattr(args, name)
+        if not math.isfinite(v):
+            raise CampaignUsageError(f"--{name.replace('_', '-')} must be finite, got {v}")
+    fail = tuple(int(x) for x in args.fail_chunk) if args.fail_chunk else ()
+    try:
+        spec = CampaignSpec(
+            family=args.plant, n_plants=args.n_plants, perturb=args.perturb,
+            distribution=args.distribution, controllers=controllers,
+            duration_s=args.duration, chunk=args.chunk, seed=args.seed,
+            noise_std_rad=args.noise_std_rad, delay_samples=args.delay_samples,
+            robust=args.robust, fail_chunks=fail,
+        )  # fmt: skip
+    except CampaignError as exc:
+        raise CampaignUsageError(str(exc)) from None
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and not out.is_dir():
+        raise CampaignUsageError(f"--out {out} exists and is not a directory")
+    if out is not None and not out.parent.is_dir():
+        raise CampaignUsageError(f"--out: directory {out.parent} does not exist")
+    try:
+        result = run_campaign(
+            spec, executor=args.executor, out=out, resume=args.resume,
+            progress=None if args.quiet else sys.stderr,
+        )  # fmt: skip
+    except CampaignError as exc:
+        raise CampaignUsageError(str(exc)) from None
+    if out is not None and result.table:
+        try:
+            from .plotting import campaign_figures, close_figure, save_figure
+        except ImportError:  # pragma: no cover - matplotlib is an extra
+            pass
+        else:
+            for name, fig in campaign_figures(result).items():
+                save_figure(fig, out / f"{name}.png")
+                close_figure(fig)
+    d = result.to_dict()
+    if args.json:
+        print(json.dumps(json_value(d), indent=2))
+    else:
+        from .campaign import summary_markdown
+
+        print(summary_markdown(result))
+        if out is not None:
+            print(f"results in {out}/ (results.parquet, summary.json, summary.md, figures)")
+    return 1 if result.failed else 0
+
+
+def add_campaign_parser(sub: Any) -> None:
+    """Register ``campaign``."""
+    c = sub.add_parser("campaign", help="Monte Carlo robustness over perturbed plants")
+    c.add_argument("--plant", default="amiri2023", help="nominal family: amiri2023|amiri2019")
+    c.add_argument("--n-plants", type=int, default=1000)
+    c.add_argument("--perturb", type=float, default=0.2, help="coefficient spread (0.2 = ±20 %%)")
+    c.add_argument("--distribution", choices=["loguniform", "normal"], default="loguniform")
+    c.add_argument("--controllers", default="mrac,imrac-zn,imrac")
+    c.add_argument("--duration", type=float, default=78.0, help="s of walking")
+    c.add_argument("--executor", default="local", help="local | dask-local | dask://HOST:PORT")
+    c.add_argument("--chunk", type=int, default=500, help="plants per chunk")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--noise-std-rad", type=float, default=2e-4)
+    c.add_argument("--delay-samples", type=int, default=1)
+    c.add_argument("--robust", action="store_true", help="robust MIT rule")
+    c.add_argument("--out", help="directory: chunks, results.parquet, summary, figures")
+    c.add_argument("--resume", action="store_true", help="skip the chunks already in --out")
+    c.add_argument("--json", action="store_true")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.add_argument("--fail-chunk", action="append", help=argparse.SUPPRESS)  # tests only
+    c.set_defaults(func=_cmd_campaign)
