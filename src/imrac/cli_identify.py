@@ -90,7 +90,9 @@ def _load_data(args: argparse.Namespace) -> Any:
                 t = [(r[ki] - lead) / float(rate) for r in rows]
             else:
                 t = [r[cols.index("t_s")] for r in rows]
-            v = [r[cols.index(f"voltage_{joint}_v")] for r in rows]
+            # The voltage the driver applied: the duty sent, after the 8-bit quantisation.
+            di, ri = cols.index(f"duty_{joint}"), cols.index(f"direction_{joint}")
+            v = [(-1.0 if r[ri] else 1.0) * r[di] / 255.0 * 12.0 for r in rows]
             y = [r[cols.index(f"measured_{joint}_rad")] for r in rows]
         except ValueError:
             raise IdentifyUsageError("the session lacks voltage or angle columns") from None
@@ -266,7 +268,10 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         # Nominal sample times: each voltage is held for one period, which is what the model
         # assumes; the loop's own start times carry its jitter.
         if s.k >= lead:  # after the hold's settling lead-in
-            rows.append(((s.k - lead) * dt, float(s.voltage_v[j]), float(s.measured_rad[j])))
+            # The voltage the driver applies: the duty actually sent, not the command before
+            # the 8-bit quantisation (0.047 V asked is 0.04706 V applied).
+            v = (-1.0 if s.direction[j] else 1.0) * s.duty[j] / 255.0 * device.v_max
+            rows.append(((s.k - lead) * dt, v, float(s.measured_rad[j])))
 
     # The other joints are held at their rest angle by a Ziegler-Nichols PD of the family's
     # models, so they do not swing with the excited one (and out of their range of motion).

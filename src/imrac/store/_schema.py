@@ -97,6 +97,11 @@ events = Table(
 )
 
 
+def _first_line(exc: BaseException) -> str:
+    # sqlalchemy appends "(Background on this error at: ...)" on a second line.
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+
 def database_url(db: str) -> str:
     """A path or URL -> SQLAlchemy URL (a bare path is an SQLite file)."""
     if "://" in db:
@@ -119,7 +124,7 @@ def engine_for(db: str, create: bool = True) -> Engine:
     try:
         engine = create_engine(url, **kwargs)
     except Exception as exc:  # sqlalchemy raises several types for a bad URL
-        raise StoreError(f"cannot use database {db!r}: {exc}") from None
+        raise StoreError(f"cannot use database {db!r}: {_first_line(exc)}") from None
     if url.startswith("sqlite"):
 
         @event.listens_for(engine, "connect")
@@ -134,5 +139,5 @@ def engine_for(db: str, create: bool = True) -> Engine:
         try:
             metadata.create_all(engine)
         except Exception as exc:
-            raise StoreError(f"cannot open database {db!r}: {exc}") from None
+            raise StoreError(f"cannot open database {db!r}: {_first_line(exc)}") from None
     return engine
