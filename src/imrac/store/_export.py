@@ -10,15 +10,21 @@ from pathlib import Path
 from typing import Any
 
 from sqlalchemy import func, select
+from sqlalchemy.exc import SQLAlchemyError
 
 from ._schema import SAMPLE_COLUMNS, StoreError, engine_for, events, samples, sessions
 
 __all__ = ["export_session", "list_sessions", "load_session"]
 
 
+def _not_a_store(db: str, exc: Exception) -> StoreError:
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return StoreError(f"{db} is not an imrac session store ({first})")
+
+
 def list_sessions(db: str) -> list[dict[str, Any]]:
-    """Every session with its outcome and sample count, oldest first."""
-    engine = engine_for(db)
+    """Every session with its outcome and sample count, oldest first (reading only)."""
+    engine = engine_for(db, create=False)
     try:
         with engine.connect() as conn:
             counts: dict[int, int] = {
@@ -28,6 +34,8 @@ def list_sessions(db: str) -> list[dict[str, Any]]:
                 ).all()
             }
             rows = conn.execute(select(sessions).order_by(sessions.c.id)).mappings().all()
+    except SQLAlchemyError as exc:
+        raise _not_a_store(db, exc) from None
     finally:
         engine.dispose()
     out = []
@@ -47,7 +55,7 @@ def load_session(db: str, session_id: int) -> dict[str, Any]:
     ``rows`` are tuples in ``columns`` order; the gains are expanded into one column each,
     named by the session's ``gain_names``.
     """
-    engine = engine_for(db)
+    engine = engine_for(db, create=False)
     try:
         with engine.connect() as conn:
             meta = conn.execute(select(sessions).where(sessions.c.id == session_id)).mappings()
@@ -67,6 +75,8 @@ def load_session(db: str, session_id: int) -> dict[str, Any]:
                     .order_by(events.c.id)
                 ).mappings()
             ]
+    except SQLAlchemyError as exc:
+        raise _not_a_store(db, exc) from None
     finally:
         engine.dispose()
     gain_names = json.loads(info["gain_names"]) if info.get("gain_names") else []
