@@ -1,6 +1,6 @@
 """Command line: ``imrac plants``, ``step``, ``tune``, ``reproduce``, ``experiment``, ``run``,
 ``virtual-device``, ``relay``, ``sessions``, ``export``, ``identify``, ``excite``, ``campaign``,
-``demo``.
+``serve``, ``user add``, ``demo``.
 
 Bad input ends with one line on stderr naming what is wrong and exit status 2; nothing is
 written and nothing is simulated past the first error.
@@ -24,6 +24,7 @@ from .cli_campaign import CampaignUsageError, add_campaign_parser
 from .cli_experiment import ExperimentUsageError, add_experiment_parser
 from .cli_identify import IdentifyUsageError, add_identify_parsers
 from .cli_runtime import RuntimeUsageError, add_runtime_parsers
+from .cli_web import WebUsageError, add_web_parsers
 from .control import CONTROLLER_GAINS, ControllerError, make_controller, parse_gains
 from .experiments import ExperimentError
 from .metrics._json import json_value
@@ -484,6 +485,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_runtime_parsers(sub)
     add_identify_parsers(sub)
     add_campaign_parser(sub)
+    add_web_parsers(sub)
 
     sd = sub.add_parser("demo", help="main job: presets, step table with the papers' gains, PNG")
     sd.add_argument("--out", default="demo-output", help="output directory for the PNG")
@@ -507,6 +509,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         RuntimeUsageError,
         IdentifyUsageError,
         CampaignUsageError,
+        WebUsageError,
         ExperimentError,
         TrajectoryError,
         AdaptiveError,

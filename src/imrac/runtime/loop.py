@@ -248,6 +248,7 @@ def run_realtime(
     stop: threading.Event | None = None,
     estop: threading.Event | None = None,
     on_sample: Callable[[Sample], None] | None = None,
+    on_start: Callable[[float], None] | None = None,
 ) -> RunReport:
     """Run ``controller`` on ``device`` at a fixed rate for ``len(reference_rad)`` periods.
 
@@ -272,6 +273,8 @@ def run_realtime(
         zero), ``estop`` latches an emergency stop.
     on_sample : callable, optional
         Called with each :class:`Sample` (live plots).
+    on_start : callable, optional
+        Called with the clock's time of ``t = 0`` (the first period's deadline).
 
     Returns
     -------
@@ -347,6 +350,8 @@ def run_realtime(
         gc.freeze()
         gc.disable()
         t0 = clock.now()
+        if on_start is not None:
+            on_start(t0)
         try:
             while k < n_total:
                 deadline = t0 + k * period

@@ -1,0 +1,409 @@
+"""The clinician and patient interface: a FastAPI application over the runtime and the store.
+
+Security: accounts with argon2id password hashes, roles ``physiotherapist`` and ``patient``; a
+login gives a random session token in an HttpOnly, SameSite=Strict cookie and a CSRF token that
+every state-changing request must echo in ``X-CSRF-Token``; failed logins are rate-limited per
+user name and per client; a patient sees only their own record and sessions and can start
+nothing; every motor-control endpoint requires the physiotherapist role.  A session whose walk
+would leave the patient's range of motion is refused before anything moves.
+"""
+
+import math
+import secrets
+import threading
+import time
+from collections.abc import Iterator
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any
+
+from argon2 import PasswordHasher
+from argon2.exceptions import VerificationError
+from fastapi import Cookie, Depends, FastAPI, Header, HTTPException, Request, Response
+from fastapi.responses import FileResponse, HTMLResponse, StreamingResponse
+from pydantic import BaseModel, Field
+from sqlalchemy import Engine, delete, func, select
+from sqlalchemy.orm import Session, sessionmaker
+
+from ..store import engine_for, export_session, list_sessions, load_session
+from ._live import LiveSession
+from ._models import LoginAttempt, Patient, User, WebSession
+
+__all__ = ["create_app", "hash_password"]
+
+ROLES = ("physiotherapist", "patient")
+SESSION_TTL_S = 8 * 3600
+MAX_FAILURES = 5
+FAILURE_WINDOW_S = 300.0
+COOKIE = "imrac_session"
+_hasher = PasswordHasher()
+
+
+def hash_password(password: str) -> str:
+    """argon2id hash of ``password``."""
+    return _hasher.hash(password)
+
+
+class LoginIn(BaseModel):
+    username: str = Field(min_length=1, max_length=100)
+    password: str = Field(min_length=1, max_length=200)
+
+
+class PatientIn(BaseModel):
+    name: str = Field(min_length=1, max_length=200)
+    body_mass_kg: float = Field(gt=10, lt=300)
+    thigh_length_m: float = Field(gt=0.2, lt=0.8)
+    shank_length_m: float = Field(gt=0.2, lt=0.8)
+    hip_min_deg: float = Field(default=-20.0, ge=-45, le=0)
+    hip_max_deg: float = Field(default=100.0, ge=10, le=130)
+    knee_min_deg: float = Field(default=-5.0, ge=-10, le=10)
+    knee_max_deg: float = Field(default=120.0, ge=20, le=150)
+    notes: str = Field(default="", max_length=5000)
+
+
+class SessionIn(BaseModel):
+    patient_id: int
+    controller: str = Field(default="imrac-zn", pattern="^(imrac|imrac-zn|mrac|pd|pid)$")
+    speed_class: str = Field(default="Free", max_length=20)
+    stride_s: float = Field(default=2.5, ge=1.0, le=6.0)
+    amplitude_pct: float = Field(default=50.0, ge=0.0, le=100.0)
+    duration_s: float | None = Field(default=10.0, gt=0, le=3600)
+    strides: int | None = Field(default=None, ge=1, le=2000)
+    device: str = Field(default="virtual", max_length=200)
+    family: str = Field(default="amiri2023", pattern="^amiri20(19|23)$")
+
+
+def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
+    """The ASGI application over the store ``db`` (SQLite path or database URL)."""
+    engine: Engine = engine_for(db)
+    make_session = sessionmaker(engine, expire_on_commit=False)
+    app = FastAPI(title="imrac", version="0.1.0",
+                  description="Clinician and patient interface of imrac")  # fmt: skip
+    live: dict[str, LiveSession | None] = {"current": None}
+    lock = threading.Lock()
+    static = Path(str(resources.files("imrac.web") / "static"))
+
+    def dbs() -> Iterator[Session]:
+        with make_session() as s:
+            yield s
+
+    DB = Annotated[Session, Depends(dbs)]
+
+    def current_user(
+        s: DB, imrac_session: Annotated[str | None, Cookie()] = None
+    ) -> tuple[User, WebSession]:
+        if not imrac_session:
+            raise HTTPException(401, "not logged in")
+        ws = s.get(WebSession, imrac_session)
+        if ws is None or ws.expires_at < time.time():
+            raise HTTPException(401, "session expired: log in again")
+        user = s.get(User, ws.user_id)
+        if user is None:
+            raise HTTPException(401, "unknown account")
+        return user, ws
+
+    Auth = Annotated[tuple[User, WebSession], Depends(current_user)]
+
+    def csrf(auth: Auth, x_csrf_token: Annotated[str | None, Header()] = None) -> User:
+        user, ws = auth
+        if not x_csrf_token or not secrets.compare_digest(x_csrf_token, ws.csrf):
+            raise HTTPException(403, "missing or wrong CSRF token")
+        return user
+
+    Mutating = Annotated[User, Depends(csrf)]
+
+    def physio(user: User) -> User:
+        if user.role != "physiotherapist":
+            raise HTTPException(403, "physiotherapists only")
+        return user
+
+    def visible_patient(s: Session, user: User, patient_id: int) -> Patient:
+        if user.role == "patient" and user.patient_id != patient_id:
+            raise HTTPException(403, "patients see only their own record")
+        p = s.get(Patient, patient_id)
+        if p is None:
+            raise HTTPException(404, f"no patient {patient_id}")
+        return p
+
+    # ------------------------------------------------------------------ pages
+
+    @app.get("/", response_class=HTMLResponse, include_in_schema=False)
+    def index() -> FileResponse:
+        return FileResponse(static / "index.html")
+
+    @app.get("/static/{name}", include_in_schema=False)
+    def static_file(name: str) -> FileResponse:
+        path = static / name
+        if "/" in name or not path.is_file():
+            raise HTTPException(404, "not found")
+        return FileResponse(path)
+
+    # ------------------------------------------------------------------- auth
+
+    @app.post("/api/login")
+    def login(body: LoginIn, request: Request, response: Response, s: DB) -> dict[str, Any]:
+        client = request.client.host if request.client else "?"
+        keys = [f"user:{body.username}", f"ip:{client}"]
+        since = time.time() - FAILURE_WINDOW_S
+        for key in keys:
+            n = s.scalar(select(func.count()).select_from(LoginAttempt)
+                         .where(LoginAttempt.key == key, LoginAttempt.at > since))  # fmt: skip
+            if n is not None and n >= MAX_FAILURES:
+                raise HTTPException(429, "too many failed logins: wait five minutes")
+        user = s.scalar(select(User).where(User.username == body.username))
+        ok = False
+        if user is not None:
+            try:
+                ok = _hasher.verify(user.password_hash, body.password)
+            except VerificationError:
+                ok = False
+        if not ok or user is None:
+            for key in keys:
+                s.add(LoginAttempt(key=key, at=time.time()))
+            s.commit()
+            raise HTTPException(401, "wrong user name or password")
+        s.execute(delete(LoginAttempt).where(LoginAttempt.key == keys[0]))
+        ws = WebSession(
+            token=secrets.token_urlsafe(32), user_id=user.id, csrf=secrets.token_urlsafe(32),
+            expires_at=time.time() + SESSION_TTL_S,
+        )  # fmt: skip
+        s.add(ws)
+        s.commit()
+        response.set_cookie(COOKIE, ws.token, httponly=True, samesite="strict",
+                            max_age=SESSION_TTL_S, path="/")  # fmt: skip
+        return {"username": user.username, "role": user.role, "patient_id": user.patient_id,
+                "csrf": ws.csrf}  # fmt: skip
+
+    @app.post("/api/logout")
+    def logout(user: Mutating, auth: Auth, response: Response, s: DB) -> dict[str, str]:
+        s.execute(delete(WebSession).where(WebSession.token == auth[1].token))
+        s.commit()
+        response.delete_cookie(COOKIE, path="/")
+        return {"status": "logged out"}
+
+    @app.get("/api/me")
+    def me(auth: Auth) -> dict[str, Any]:
+        user, ws = auth
+        return {"username": user.username, "role": user.role, "patient_id": user.patient_id,
+                "csrf": ws.csrf}  # fmt: skip
+
+    # --------------------------------------------------------------- patients
+
+    @app.get("/api/patients")
+    def patients(auth: Auth, s: DB, archived: bool = False) -> list[dict[str, Any]]:
+        user = auth[0]
+        if user.role == "patient":
+            return [visible_patient(s, user, user.patient_id or -1).to_dict()]
+        q = select(Patient).order_by(Patient.id)
+        if not archived:
+            q = q.where(Patient.archived.is_(False))
+        return [p.to_dict() for p in s.scalars(q)]
+
+    @app.post("/api/patients", status_code=201)
+    def create_patient(body: PatientIn, user: Mutating, s: DB) -> dict[str, Any]:
+        physio(user)
+        _check_rom(body)
+        p = Patient(**body.model_dump())
+        s.add(p)
+        s.commit()
+        return p.to_dict()
+
+    @app.get("/api/patients/{patient_id}")
+    def get_patient(patient_id: int, auth: Auth, s: DB) -> dict[str, Any]:
+        return visible_patient(s, auth[0], patient_id).to_dict()
+
+    @app.put("/api/patients/{patient_id}")
+    def edit_patient(patient_id: int, body: PatientIn, user: Mutating, s: DB) -> dict[str, Any]:
+        physio(user)
+        _check_rom(body)
+        p = visible_patient(s, user, patient_id)
+        for k, v in body.model_dump().items():
+            setattr(p, k, v)
+        s.commit()
+        return p.to_dict()
+
+    @app.post("/api/patients/{patient_id}/archive")
+    def archive_patient(patient_id: int, user: Mutating, s: DB) -> dict[str, Any]:
+        physio(user)
+        p = visible_patient(s, user, patient_id)
+        p.archived = True
+        s.commit()
+        return p.to_dict()
+
+    # --------------------------------------------------------------- sessions
+
+    @app.post("/api/sessions", status_code=201)
+    def start_session(body: SessionIn, user: Mutating, s: DB) -> dict[str, Any]:
+        physio(user)
+        p = visible_patient(s, user, body.patient_id)
+        if p.archived:
+            raise HTTPException(409, "this patient is archived")
+        with lock:
+            cur = live["current"]
+            if cur is not None and cur.running:
+                raise HTTPException(409, "a session is already running: stop it first")
+            ls = _start(body, p, db, rate_hz)
+            live["current"] = ls
+        return {"session_id": ls.session_id, "status": "running"}
+
+    def _live_or_404() -> LiveSession:
+        cur = live["current"]
+        if cur is None:
+            raise HTTPException(404, "no session has run")
+        return cur
+
+    @app.post("/api/sessions/live/estop")
+    def emergency_stop(user: Mutating) -> dict[str, Any]:
+        # Every logged-in person may stop the motors; only physiotherapists may start them.
+        cur = _live_or_404()
+        cur.emergency_stop()
+        at = (
+            None if cur.loop_t0_monotonic is None or cur.estop_requested_t is None
+            else cur.estop_requested_t - cur.loop_t0_monotonic
+        )  # fmt: skip
+        return {"session_id": cur.session_id, "status": "emergency stop", "requested_at_s": at}
+
+    @app.post("/api/sessions/live/stop")
+    def stop_session(user: Mutating) -> dict[str, Any]:
+        cur = _live_or_404()
+        cur.stop()
+        return {"session_id": cur.session_id, "status": "stopping"}
+
+    @app.post("/api/sessions/live/pause")
+    def pause_session(user: Mutating) -> dict[str, Any]:
+        physio(user)
+        cur = _live_or_404()
+        cur.paused.set()
+        return {"session_id": cur.session_id, "status": "paused"}
+
+    @app.post("/api/sessions/live/resume")
+    def resume_session(user: Mutating) -> dict[str, Any]:
+        physio(user)
+        cur = _live_or_404()
+        cur.paused.clear()
+        return {"session_id": cur.session_id, "status": "running"}
+
+    @app.get("/api/sessions/live")
+    def live_state(auth: Auth, since: int = 0) -> dict[str, Any]:
+        cur = _live_or_404()
+        user = auth[0]
+        if user.role == "patient" and user.patient_id != cur.patient_id:
+            raise HTTPException(403, "not your session")
+        rep = cur.report or {}
+        return {
+            "session_id": cur.session_id, "running": cur.running,
+            "final_state": rep.get("final_state"), "faults": rep.get("faults", []),
+            "error": cur.error, "samples": cur.since(since),
+        }  # fmt: skip
+
+    @app.get("/api/sessions/live/stream", include_in_schema=False)
+    def live_stream(auth: Auth) -> StreamingResponse:
+        cur = _live_or_404()
+        user = auth[0]
+        if user.role == "patient" and user.patient_id != cur.patient_id:
+            raise HTTPException(403, "not your session")
+
+        def events() -> Iterator[str]:
+            import json
+
+            seq = 0
+            while True:
+                batch = cur.since(seq)
+                if batch:
+                    seq = batch[-1]["seq"]
+                    yield f"data: {json.dumps(batch)}\n\n"
+                elif not cur.running:
+                    rep = cur.report or {}
+                    end = {"final_state": rep.get("final_state"), "faults": rep.get("faults", [])}
+                    yield "event: end\ndata: " + json.dumps(end) + "\n\n"
+                    return
+                time.sleep(0.04)
+
+        return StreamingResponse(events(), media_type="text/event-stream")
+
+    @app.get("/api/sessions")
+    def sessions(auth: Auth, patient_id: int | None = None) -> list[dict[str, Any]]:
+        user = auth[0]
+        if user.role == "patient":
+            patient_id = user.patient_id
+        rows = list_sessions(db)
+        out = []
+        for r in rows:
+            if patient_id is not None and r.get("patient_id") != patient_id:
+                continue
+            rep = r.get("report") or {}
+            out.append({
+                "id": r["id"], "patient_id": r.get("patient_id"), "controller": r["controller"],
+                "started_at": r["started_at"], "final_state": r["final_state"],
+                "samples": r["samples"], "tracking": rep.get("tracking"),
+                "faults": rep.get("faults"),
+            })  # fmt: skip
+        return out
+
+    def _own_session(user: User, session_id: int) -> dict[str, Any]:
+        try:
+            data = load_session(db, session_id)
+        except ValueError:
+            raise HTTPException(404, f"no session {session_id}") from None
+        if user.role == "patient" and data["session"].get("patient_id") != user.patient_id:
+            raise HTTPException(403, "patients see only their own sessions")
+        return data
+
+    @app.get("/api/sessions/{session_id}/samples")
+    def session_samples(session_id: int, auth: Auth, every: int = 20) -> dict[str, Any]:
+        data = _own_session(auth[0], session_id)
+        step = max(1, int(every))
+        rows = data["rows"][::step]
+        return {"columns": data["columns"], "rows": rows, "events": data["events"]}
+
+    @app.get("/api/sessions/{session_id}/export.{fmt}")
+    def session_export(session_id: int, fmt: str, auth: Auth) -> FileResponse:
+        if fmt not in ("csv", "parquet"):
+            raise HTTPException(404, "export as .csv or .parquet")
+        _own_session(auth[0], session_id)
+        import tempfile
+
+        tmp = Path(tempfile.mkdtemp()) / f"session-{session_id}.{fmt}"
+        export_session(db, session_id, tmp)
+        return FileResponse(tmp, filename=tmp.name)
+
+    return app
+
+
+def _check_rom(body: PatientIn) -> None:
+    if body.hip_min_deg >= body.hip_max_deg or body.knee_min_deg >= body.knee_max_deg:
+        raise HTTPException(422, "range of motion: the lower limit must be below the upper")
+
+
+def _start(body: SessionIn, p: Patient, db: str, rate_hz: float) -> LiveSession:
+    """Validate against the patient's range of motion (nothing moves if refused), then start
+    the loop process."""
+    from ..experiments import ExperimentError
+    from ..hw.device import DeviceSpecError, parse_device_spec
+    from ..trajectories import TrajectoryError
+    from ._live import build_plan
+
+    duration = body.duration_s if body.strides is None else body.strides * body.stride_s
+    if duration is None or not math.isfinite(duration) or duration <= 0:
+        raise HTTPException(422, "give a duration or a number of strides")
+    try:
+        parse_device_spec(body.device)
+    except DeviceSpecError as exc:
+        raise HTTPException(422, str(exc)) from None
+    settings = {
+        **body.model_dump(), "duration_s": duration, "rate_hz": rate_hz, "patient_id": p.id,
+        "hip_deg": [p.hip_min_deg, p.hip_max_deg], "knee_deg": [p.knee_min_deg, p.knee_max_deg],
+    }  # fmt: skip
+    try:
+        build_plan(settings)
+    except TrajectoryError as exc:
+        # Refused before anything moves: the walk would leave this patient's range of motion.
+        raise HTTPException(422, f"refused: {exc}") from None
+    except ExperimentError as exc:
+        raise HTTPException(422, str(exc)) from None
+    ls = LiveSession(p.id)
+    try:
+        ls.start(settings, db)
+    except RuntimeError as exc:
+        raise HTTPException(422, f"the session could not start: {exc}") from None
+    return ls

@@ -1,0 +1,208 @@
+"use strict";
+// imrac clinician / patient interface. Angles arrive in rad (SI inside); shown in degrees.
+const DEG = 180 / Math.PI;
+let csrf = null, me = null, patientId = null, seq = 0, polling = null, buffer = [];
+
+const $ = (id) => document.getElementById(id);
+function show(id, on) { $(id).classList.toggle("hidden", !on); }
+function say(text) { const m = $("message"); m.textContent = text; show("message", !!text); }
+function fault(text) { const f = $("fault"); f.textContent = text; show("fault", !!text); }
+
+async function api(method, path, body) {
+  const opt = { method, headers: {}, credentials: "same-origin" };
+  if (body !== undefined) { opt.headers["Content-Type"] = "application/json"; opt.body = JSON.stringify(body); }
+  if (method !== "GET" && csrf) opt.headers["X-CSRF-Token"] = csrf;
+  const r = await fetch(path, opt);
+  let data = null;
+  try { data = await r.json(); } catch (e) { data = null; }
+  if (!r.ok) {
+    let detail = data && data.detail;
+    if (Array.isArray(detail)) detail = detail.map((d) => `${(d.loc || []).slice(-1)[0]}: ${d.msg}`).join("; ");
+    throw new Error(detail || `${r.status} ${r.statusText}`);
+  }
+  return data;
+}
+
+function formData(form) {
+  const out = {};
+  for (const el of form.elements) {
+    if (!el.name) continue;
+    out[el.name] = el.type === "number" ? (el.value === "" ? null : Number(el.value)) : el.value;
+  }
+  return out;
+}
+
+async function enter(user) {
+  me = user; csrf = user.csrf;
+  $("who").textContent = `${user.username} (${user.role})`;
+  show("login-view", false); show("logout", true); show("estop-bar", true);
+  if (user.role === "physiotherapist") { show("physio-view", true); await loadPatients(); }
+  else { show("patient-view", true); patientId = user.patient_id; await loadHistory("my-history"); }
+  startPolling();
+}
+
+$("login-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  try { await enter(await api("POST", "/api/login", formData(ev.target))); say(""); }
+  catch (e) { say(e.message); }
+});
+
+$("logout").addEventListener("click", async () => {
+  try { await api("POST", "/api/logout"); } catch (e) { /* logged out anyway */ }
+  location.reload();
+});
+
+async function loadPatients() {
+  const list = await api("GET", "/api/patients");
+  const ul = $("patients"); ul.innerHTML = "";
+  for (const p of list) {
+    const li = document.createElement("li");
+    li.textContent = `${p.name} (#${p.id}) `;
+    li.dataset.id = p.id;
+    if (p.id === patientId) li.classList.add("selected");
+    li.addEventListener("click", () => select(p));
+    const arch = document.createElement("button");
+    arch.textContent = "archive"; arch.className = "archive";
+    arch.addEventListener("click", async (ev) => {
+      ev.stopPropagation();
+      try { await api("POST", `/api/patients/${p.id}/archive`); await loadPatients(); } catch (e) { say(e.message); }
+    });
+    li.appendChild(arch);
+    ul.appendChild(li);
+  }
+  if (patientId === null && list.length) select(list[0]);
+}
+
+async function select(p) {
+  patientId = p.id;
+  $("selected-patient").textContent = `for ${p.name}`;
+  $("history-patient").textContent = `of ${p.name}`;
+  for (const li of $("patients").children) li.classList.toggle("selected", Number(li.dataset.id) === p.id);
+  await loadHistory("history");
+}
+
+$("patient-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  try {
+    const p = await api("POST", "/api/patients", formData(ev.target));
+    say(`saved ${p.name}`); patientId = p.id; await loadPatients(); await select(p);
+  } catch (e) { say(e.message); }
+});
+
+$("session-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  if (patientId === null) { say("select a patient first"); return; }
+  const body = formData(ev.target); body.patient_id = patientId;
+  try {
+    const r = await api("POST", "/api/sessions", body);
+    buffer = []; seq = 0; fault(""); say(`session ${r.session_id} running`);
+  } catch (e) { say(e.message); }
+});
+
+for (const [id, path] of [["pause", "pause"], ["resume", "resume"], ["stop", "stop"]]) {
+  $(id).addEventListener("click", async () => {
+    try { const r = await api("POST", `/api/sessions/live/${path}`); say(`session ${r.session_id}: ${r.status}`); }
+    catch (e) { say(e.message); }
+  });
+}
+async function emergency() {
+  try { const r = await api("POST", "/api/sessions/live/estop"); fault(`EMERGENCY STOP (session ${r.session_id})`); }
+  catch (e) { say(e.message); }
+}
+$("estop").addEventListener("click", emergency);
+$("patient-stop").addEventListener("click", emergency);
+
+function startPolling() {
+  if (polling) return;
+  polling = setInterval(poll, 50); // 20 Hz
+}
+
+async function poll() {
+  let s;
+  try { s = await api("GET", `/api/sessions/live?since=${seq}`); } catch (e) { return; }
+  for (const x of s.samples) { buffer.push(x); seq = x.seq; }
+  if (buffer.length > 500) buffer = buffer.slice(-500);
+  const last = buffer[buffer.length - 1];
+  $("status") && ($("status").textContent = s.running ? `running, t = ${last ? last.t_s.toFixed(1) : 0} s` : `ended: ${s.final_state || s.error || "—"}`);
+  if (s.faults && s.faults.length) fault(`FAULT at ${s.faults[0].t_s.toFixed(3)} s: ${s.faults[0].cause}`);
+  if (me && me.role === "physiotherapist") drawLive(); else drawPatient(last);
+  if (!s.running && s.final_state && !s.reported) {
+    s.reported = true;
+    if (me && me.role === "physiotherapist" && patientId !== null) loadHistory("history");
+  }
+  window.imracLive = { seq, n: buffer.length, running: s.running, final_state: s.final_state, last };
+}
+
+function plot(canvas, series, opts = {}) {
+  const c = $(canvas), g = c.getContext("2d");
+  g.clearRect(0, 0, c.width, c.height);
+  const all = series.flatMap((s) => s.y).filter((v) => Number.isFinite(v));
+  if (!all.length) return;
+  let lo = Math.min(...all), hi = Math.max(...all);
+  if (hi - lo < 1e-9) { lo -= 1; hi += 1; }
+  const n = Math.max(...series.map((s) => s.y.length));
+  const X = (i) => 30 + (i / Math.max(n - 1, 1)) * (c.width - 40);
+  const Y = (v) => c.height - 10 - ((v - lo) / (hi - lo)) * (c.height - 20);
+  g.fillStyle = "#444"; g.font = "10px sans-serif";
+  g.fillText(hi.toFixed(1), 0, 12); g.fillText(lo.toFixed(1), 0, c.height - 4);
+  const colours = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e"];
+  series.forEach((s, k) => {
+    g.strokeStyle = colours[k % colours.length]; g.setLineDash(s.dash ? [4, 3] : []);
+    g.beginPath();
+    s.y.forEach((v, i) => { if (i === 0) g.moveTo(X(i), Y(v)); else g.lineTo(X(i), Y(v)); });
+    g.stroke();
+  });
+  g.setLineDash([]);
+}
+
+function drawLive() {
+  const col = (key, j, f = DEG) => buffer.map((x) => x[key][j] * f);
+  plot("plot-hip", [{ y: col("desired_rad", 0), dash: true }, { y: col("measured_rad", 0) },
+                    { y: col("desired_rad", 2), dash: true }, { y: col("measured_rad", 2) }]);
+  plot("plot-knee", [{ y: col("desired_rad", 1), dash: true }, { y: col("measured_rad", 1) },
+                     { y: col("desired_rad", 3), dash: true }, { y: col("measured_rad", 3) }]);
+  plot("plot-volt", [0, 1, 2, 3].map((j) => ({ y: col("voltage_v", j, 1) })));
+  plot("plot-err", [0, 1, 2, 3].map((j) => ({ y: buffer.map((x) => (x.desired_rad[j] - x.measured_rad[j]) * DEG) })));
+  const last = buffer[buffer.length - 1];
+  if (last && last.gains.length) $("gains").textContent = last.gains.map((v) => v.toFixed(3)).join(", ");
+}
+
+function drawPatient(last) {
+  if (!last) return;
+  $("strides").textContent = last.strides;
+  $("time-left").textContent = last.time_left_s.toFixed(0);
+  const c = $("stick"), g = c.getContext("2d");
+  g.clearRect(0, 0, c.width, c.height);
+  const hipX = 150, hipY = 60, L = 110;
+  for (const [h, k, colour] of [[last.measured_rad[0], last.measured_rad[1], "#1f77b4"], [last.measured_rad[2], last.measured_rad[3], "#d62728"]]) {
+    const kx = hipX + L * Math.sin(h), ky = hipY + L * Math.cos(h);
+    const ax = kx + L * Math.sin(h - k), ay = ky + L * Math.cos(h - k);
+    g.strokeStyle = colour; g.lineWidth = 8; g.beginPath();
+    g.moveTo(hipX, hipY); g.lineTo(kx, ky); g.lineTo(ax, ay); g.stroke();
+  }
+}
+
+async function loadHistory(table) {
+  const rows = await api("GET", `/api/sessions${me.role === "physiotherapist" ? `?patient_id=${patientId}` : ""}`);
+  const tb = $(table).querySelector("tbody"); tb.innerHTML = "";
+  const progress = [];
+  for (const r of rows) {
+    const tr = document.createElement("tr");
+    const rms = (j) => (r.tracking && r.tracking[j] && Number.isFinite(r.tracking[j].rms)) ? (r.tracking[j].rms * DEG).toFixed(2) : "—";
+    const cells = me.role === "physiotherapist"
+      ? [r.id, r.controller, r.final_state, rms("hip"), rms("knee")]
+      : [r.id, r.final_state, rms("hip"), rms("knee")];
+    for (const v of cells) { const td = document.createElement("td"); td.textContent = v; tr.appendChild(td); }
+    if (me.role === "physiotherapist") {
+      const td = document.createElement("td");
+      td.innerHTML = `<a href="/api/sessions/${r.id}/export.csv">CSV</a> <a href="/api/sessions/${r.id}/export.parquet">Parquet</a>`;
+      tr.appendChild(td);
+    }
+    tr.className = "session-row";
+    tb.appendChild(tr);
+    if (r.tracking && r.tracking.hip) progress.push(r.tracking.hip.rms * DEG);
+  }
+  if ($("plot-progress") && progress.length) plot("plot-progress", [{ y: progress }]);
+}
+
+(async () => { try { await enter(await api("GET", "/api/me")); } catch (e) { /* not logged in */ } })();

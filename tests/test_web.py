@@ -1,0 +1,240 @@
+"""The clinician interface's HTTP API: authorisation matrix, CSRF, cookies, rate limit, range of
+motion refused before anything moves, a live session stopped by the emergency stop."""
+
+from __future__ import annotations
+
+import io
+import sqlite3
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy.orm import Session
+
+from imrac.cli import main
+from imrac.store import engine_for
+from imrac.web import create_app, hash_password
+from imrac.web._models import Patient, User
+
+PATIENT = {"name": "Ada", "body_mass_kg": 62.0, "thigh_length_m": 0.44, "shank_length_m": 0.42}
+
+
+@pytest.fixture
+def db(tmp_path: Path) -> str:
+    path = str(tmp_path / "web.db")
+    engine = engine_for(path)
+    with Session(engine) as s:
+        s.add(Patient(**PATIENT))
+        s.add(Patient(**{**PATIENT, "name": "Bob"}))
+        s.flush()
+        s.add(User(username="physio", password_hash=hash_password("physio-secret"),
+                   role="physiotherapist"))  # fmt: skip
+        s.add(User(username="ada", password_hash=hash_password("ada-secret-1"), role="patient",
+                   patient_id=1))  # fmt: skip
+        s.commit()
+    engine.dispose()
+    return path
+
+
+@pytest.fixture
+def app(db: str) -> Iterator[TestClient]:
+    with TestClient(create_app(db)) as c:
+        yield c
+
+
+def login(c: TestClient, user: str, pw: str) -> str:
+    r = c.post("/api/login", json={"username": user, "password": pw})
+    assert r.status_code == 200, r.text
+    return str(r.json()["csrf"])
+
+
+def clients(db: str) -> dict[str, tuple[TestClient, str | None]]:
+    # One application (one live session), three browsers (three cookie jars).
+    app = create_app(db)
+    out: dict[str, tuple[TestClient, str | None]] = {"anonymous": (TestClient(app), None)}
+    c = TestClient(app)
+    out["patient"] = (c, login(c, "ada", "ada-secret-1"))
+    c = TestClient(app)
+    out["physiotherapist"] = (c, login(c, "physio", "physio-secret"))
+    return out
+
+
+# (method, path, body, expected status for anonymous / patient / physiotherapist)
+MATRIX = [
+    ("GET", "/api/me", None, (401, 200, 200)),
+    ("GET", "/api/patients", None, (401, 200, 200)),
+    ("GET", "/api/patients/1", None, (401, 200, 200)),
+    ("GET", "/api/patients/2", None, (401, 403, 200)),
+    ("POST", "/api/patients", PATIENT, (401, 403, 201)),
+    ("PUT", "/api/patients/2", {**PATIENT, "notes": "x"}, (401, 403, 200)),
+    ("POST", "/api/patients/2/archive", None, (401, 403, 200)),
+    ("POST", "/api/sessions", {"patient_id": 1, "duration_s": 0.5}, (401, 403, 201)),
+    ("GET", "/api/sessions", None, (401, 200, 200)),
+    ("POST", "/api/sessions/live/pause", None, (401, 403, 200)),
+    ("POST", "/api/sessions/live/resume", None, (401, 403, 200)),
+    ("GET", "/api/sessions/live", None, (401, 200, 200)),
+    ("POST", "/api/sessions/live/stop", None, (401, 200, 200)),
+    ("POST", "/api/sessions/live/estop", None, (401, 200, 200)),
+]
+
+
+def test_authorisation_matrix(db: str) -> None:
+    cs = clients(db)
+    # A session must exist for the live endpoints: the physiotherapist starts one first.
+    phys, tok = cs["physiotherapist"]
+    assert phys.post("/api/sessions", json={"patient_id": 1, "duration_s": 0.5},
+                     headers={"X-CSRF-Token": tok or ""}).status_code == 201  # fmt: skip
+    _wait_end(phys)
+    for method, path, body, expected in MATRIX:
+        for (role, (c, token)), want in zip(cs.items(), expected, strict=True):
+            headers = {"X-CSRF-Token": token} if token else {}
+            if path == "/api/sessions" and method == "POST" and role == "physiotherapist":
+                _wait_end(c)
+            r = c.request(method, path, json=body, headers=headers)
+            assert r.status_code == want, f"{role} {method} {path}: {r.status_code} {r.text}"
+    # A patient's history holds only their own sessions.
+    pat, _ = cs["patient"]
+    assert {s["patient_id"] for s in pat.get("/api/sessions").json()} <= {1}
+
+
+def _wait_end(c: TestClient, timeout: float = 15.0) -> dict:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        r = c.get("/api/sessions/live")
+        if r.status_code == 404 or not r.json()["running"]:
+            return r.json() if r.status_code == 200 else {}
+        time.sleep(0.05)
+    raise AssertionError("the session did not end")
+
+
+def test_csrf_required_on_every_state_change(app: TestClient) -> None:
+    tok = login(app, "physio", "physio-secret")
+    assert app.post("/api/patients", json=PATIENT).status_code == 403
+    assert app.post("/api/patients", json=PATIENT, headers={"X-CSRF-Token": "x"}).status_code == 403
+    assert app.post("/api/patients", json=PATIENT, headers={"X-CSRF-Token": tok}).status_code == 201
+
+
+def test_cookie_flags_and_password_hashes(app: TestClient, db: str) -> None:
+    r = app.post("/api/login", json={"username": "physio", "password": "physio-secret"})
+    cookie = r.headers["set-cookie"].lower()
+    assert "httponly" in cookie and "samesite=strict" in cookie
+    con = sqlite3.connect(db)
+    hashes = [h for (h,) in con.execute("SELECT password_hash FROM users")]
+    con.close()
+    assert all(h.startswith("$argon2id$") for h in hashes)
+    assert not any("secret" in h for h in hashes)
+
+
+def test_login_rate_limited(app: TestClient) -> None:
+    for _ in range(5):
+        assert (
+            app.post("/api/login", json={"username": "physio", "password": "nope"}).status_code
+            == 401
+        )
+    r = app.post("/api/login", json={"username": "physio", "password": "physio-secret"})
+    assert r.status_code == 429  # even the right password, until the window passes
+
+
+def test_bad_form_input_gets_a_clear_message(app: TestClient) -> None:
+    tok = login(app, "physio", "physio-secret")
+    h = {"X-CSRF-Token": tok}
+    r = app.post("/api/patients", json={**PATIENT, "body_mass_kg": -3}, headers=h)
+    assert r.status_code == 422 and "body_mass_kg" in r.text
+    narrow = {**PATIENT, "knee_min_deg": 5, "knee_max_deg": 20, "hip_min_deg": 0,
+              "hip_max_deg": 10}  # fmt: skip
+    r = app.post("/api/patients", json=narrow, headers=h)
+    assert r.status_code == 201
+
+
+def test_walk_beyond_the_patients_range_is_refused_before_anything_moves(
+    app: TestClient, db: str
+) -> None:
+    tok = login(app, "physio", "physio-secret")
+    h = {"X-CSRF-Token": tok}
+    stiff = app.post("/api/patients", json={**PATIENT, "name": "Stiff", "knee_max_deg": 30},
+                     headers=h).json()  # fmt: skip
+    # Normal walking flexes the knee to 59°; 80 % of it is 47° > 30°.
+    r = app.post("/api/sessions", json={"patient_id": stiff["id"], "amplitude_pct": 80,
+                                        "duration_s": 2}, headers=h)  # fmt: skip
+    assert r.status_code == 422 and "refused" in r.json()["detail"]
+    assert app.get("/api/sessions/live").status_code == 404  # nothing ran
+    con = sqlite3.connect(db)
+    assert con.execute("SELECT COUNT(*) FROM sessions").fetchone()[0] == 0
+    con.close()
+
+
+def test_live_session_emergency_stop_zero_within_one_period(app: TestClient, db: str) -> None:
+    tok = login(app, "physio", "physio-secret")
+    h = {"X-CSRF-Token": tok}
+    sid = app.post("/api/sessions", json={"patient_id": 1, "duration_s": 10}, headers=h).json()[
+        "session_id"
+    ]
+    t0 = time.monotonic()
+    while len(app.get("/api/sessions/live").json()["samples"]) < 20:  # ~0.8 s of 25 Hz feed
+        assert time.monotonic() - t0 < 10
+        time.sleep(0.05)
+    r = app.post("/api/sessions/live/estop", headers=h).json()
+    requested = r["requested_at_s"]
+    state = _wait_end(app)
+    assert state["final_state"] == "fault"
+    fault = state["faults"][0]
+    assert fault["cause"].startswith("emergency stop")
+    # Seen at the start of the next control period (1 ms; 0.5 ms allowed for timer jitter).
+    assert 0.0 <= fault["t_s"] - requested <= 1.5e-3
+    data = app.get(f"/api/sessions/{sid}/samples?every=1").json()
+    cols = data["columns"]
+    t_i = cols.index("t_s")
+    volts = [cols.index(f"voltage_{j}_v") for j in ("left_hip", "left_knee", "right_hip",
+                                                     "right_knee")]  # fmt: skip
+    after = [row for row in data["rows"] if row[t_i] >= fault["t_s"] - 1e-9]
+    assert after and all(row[i] == 0.0 for row in after for i in volts)
+    before = [row for row in data["rows"] if row[t_i] < fault["t_s"]]
+    assert any(abs(row[i]) > 0 for row in before for i in volts)
+    # History with its metrics, and exports.
+    hist = app.get("/api/sessions?patient_id=1").json()
+    assert hist[-1]["id"] == sid and hist[-1]["tracking"]["hip"]["rms"] > 0
+    csv_text = app.get(f"/api/sessions/{sid}/export.csv").text
+    assert csv_text.startswith("k,t_s,") and csv_text.count("\n") == len(data["rows"]) + 1
+    import pyarrow.parquet as pq
+
+    pq_table = pq.read_table(io.BytesIO(app.get(f"/api/sessions/{sid}/export.parquet").content))
+    assert pq_table.num_rows == len(data["rows"])
+
+
+def test_pause_holds_zero_volts(app: TestClient) -> None:
+    tok = login(app, "physio", "physio-secret")
+    h = {"X-CSRF-Token": tok}
+    app.post("/api/sessions", json={"patient_id": 1, "duration_s": 4}, headers=h)
+    time.sleep(0.8)
+    app.post("/api/sessions/live/pause", headers=h)
+    time.sleep(0.5)
+    paused = [x for x in app.get("/api/sessions/live").json()["samples"] if x["paused"]]
+    assert paused and all(v == 0.0 for x in paused[2:] for v in x["voltage_v"])
+    app.post("/api/sessions/live/stop", headers=h)
+    assert _wait_end(app)["final_state"] == "stopped"
+
+
+def test_openapi_document(app: TestClient) -> None:
+    doc = app.get("/openapi.json").json()
+    assert "/api/login" in doc["paths"] and "/api/sessions/live/estop" in doc["paths"]
+
+
+def test_user_add_cli(
+    db: str, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("sys.stdin", io.StringIO("a-long-password\n"))
+    assert main(["user", "add", "maria", "--role", "physiotherapist", "--db", db]) == 0
+    with TestClient(create_app(db)) as c:
+        assert login(c, "maria", "a-long-password")
+    monkeypatch.setattr("sys.stdin", io.StringIO("short\n"))
+    assert main(["user", "add", "jo", "--role", "physiotherapist", "--db", db]) == 2
+    monkeypatch.setattr("sys.stdin", io.StringIO("a-long-password\n"))
+    assert main(["user", "add", "maria", "--role", "physiotherapist", "--db", db]) == 2
+    assert main(["user", "add", "pat", "--role", "patient", "--db", db]) == 2  # no --patient-id
+    # There is no way to pass a password as an argument.
+    assert main(["user", "add", "x", "--role", "patient", "--password", "pw", "--db", db]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 4 and all(e.startswith("imrac: error:") for e in err)
+    assert "unrecognized arguments: --password" in err[-1]
