@@ -46,18 +46,27 @@ class Proc:
                     f.close()
 
 
+# A shared CI machine stalls a process now and then for tens of milliseconds: beyond the 50 ms
+# link timeout and MCU watchdog.  Tests about other faults give both more room, so that such a
+# stall cannot pass for the fault under test; the link-timeout tests keep the default.
+ROOM = ("--link-timeout-ms", "250")
+
+
 @pytest.fixture
 def device(request: pytest.FixtureRequest) -> Iterator[Proc]:
-    extra = getattr(request, "param", ())
+    extra = tuple(getattr(request, "param", ()))
+    if "--watchdog-ms" not in extra and "--mute-at" not in extra:
+        extra = (*extra, "--watchdog-ms", "250")
     d = Proc("virtual-device", "--pty", *extra)
     assert d.first_line.startswith("/dev/"), d.first_line
     yield d
     assert d.stop() == 0
 
 
-def run(*args: str, timeout: float = 120) -> tuple[int, dict, str]:
+def run(*args: str, timeout: float = 120, room: bool = True) -> tuple[int, dict, str]:
+    extra = ROOM if room else ()
     r = subprocess.run(
-        [*IMRAC, "run", *args, "--json"], capture_output=True, text=True, env=ENV,
+        [*IMRAC, "run", *args, *extra, "--json"], capture_output=True, text=True, env=ENV,
         timeout=timeout,
     )  # fmt: skip
     out = json.loads(r.stdout) if r.stdout.strip() else {}
@@ -129,7 +138,7 @@ def test_device_disappearing(device: Proc) -> None:
 @pytest.mark.parametrize("device", [("--mute-at", "1.5")], indirect=True)
 def test_device_going_silent_is_a_link_timeout(device: Proc) -> None:
     rc, out, _ = run("--device", f"serial:{device.first_line}", "--controller", "imrac-zn",
-                     "--duration", "5")  # fmt: skip
+                     "--duration", "5", room=False)  # fmt: skip
     assert rc == 3 and "link timeout" in out["faults"][0]["cause"]
 
 

@@ -199,10 +199,27 @@ async function loadHistory(table) {
       tr.appendChild(td);
     }
     tr.className = "session-row";
+    tr.title = "show this session in the plots";
+    tr.addEventListener("click", () => showPast(r.id));
     tb.appendChild(tr);
     if (r.tracking && r.tracking.hip) progress.push(r.tracking.hip.rms * DEG);
   }
   if ($("plot-progress") && progress.length) plot("plot-progress", [{ y: progress }]);
+}
+
+async function showPast(id) {
+  // A past session in the same plots as the live one (every 40th sample: 25 Hz).
+  const d = await api("GET", `/api/sessions/${id}/samples?every=40`);
+  const c = d.columns, idx = (name) => c.indexOf(name);
+  const J = ["left_hip", "left_knee", "right_hip", "right_knee"];
+  buffer = d.rows.map((row) => ({
+    desired_rad: J.map((j) => row[idx(`desired_${j}_rad`)] ?? NaN),
+    measured_rad: J.map((j) => row[idx(`measured_${j}_rad`)] ?? NaN),
+    voltage_v: J.map((j) => row[idx(`voltage_${j}_v`)] ?? NaN),
+    gains: c.filter((n) => n.startsWith("gain_")).map((n) => row[idx(n)] ?? NaN),
+  }));
+  say(`session ${id}: ${d.rows.length} samples shown`);
+  drawLive();
 }
 
 (async () => { try { await enter(await api("GET", "/api/me")); } catch (e) { /* not logged in */ } })();
