@@ -262,3 +262,48 @@ def test_user_add_cli(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 4 and all(e.startswith("imrac: error:") for e in err)
     assert "unrecognized arguments: --password" in err[-1]
+
+
+def test_tuning_from_the_page_reports_progress(app: TestClient) -> None:
+    tok = login(app, "physio", "physio-secret")
+    h = {"X-CSRF-Token": tok}
+    job = app.post("/api/tune", json={"plant": "amiri2023:knee", "method": "pso"}, headers=h)
+    assert job.status_code == 202
+    jid = job.json()["job_id"]
+    seen = set()
+    t0 = time.monotonic()
+    while True:
+        j = app.get(f"/api/jobs/{jid}").json()
+        seen.add(j["done"])
+        if j["status"] != "running":
+            break
+        assert time.monotonic() - t0 < 120
+        time.sleep(0.05)
+    assert j["status"] == "done" and j["total"] == j["done"] > 1
+    assert len(seen) > 2  # progress was visible while it ran
+    from imrac.tuning import default_bounds
+
+    box = default_bounds("pd")
+    for name, lo, hi in zip(box.names, box.lower, box.upper, strict=True):
+        assert lo <= j["result"]["gains"][name] <= hi
+    assert app.post("/api/tune", json={"plant": "nosuch"}, headers=h).status_code == 422
+    pat = TestClient(app.app)
+    tok2 = login(pat, "ada", "ada-secret-1")
+    assert pat.post("/api/tune", json={}, headers={"X-CSRF-Token": tok2}).status_code == 403
+    assert pat.get(f"/api/jobs/{jid}").status_code == 403
+
+
+def test_campaign_from_the_page_reports_progress(app: TestClient) -> None:
+    tok = login(app, "physio", "physio-secret")
+    h = {"X-CSRF-Token": tok}
+    r = app.post("/api/campaign", json={"n_plants": 40, "duration_s": 1.0}, headers=h)
+    assert r.status_code == 202
+    jid = r.json()["job_id"]
+    t0 = time.monotonic()
+    while (j := app.get(f"/api/jobs/{jid}").json())["status"] == "running":
+        assert time.monotonic() - t0 < 120
+        time.sleep(0.1)
+    assert j["status"] == "done", j["error"]
+    assert j["done"] == j["total"] == 4 and j["result"]["n_plants"] == 40
+    assert {"mrac", "imrac-zn", "imrac"} <= set(j["result"]["summary"])
+    assert app.post("/api/campaign", json={"n_plants": 0}, headers=h).status_code == 422

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -92,6 +93,7 @@ def tune(
     pso_options: PSOOptions | None = None,
     de_options: dict[str, Any] | None = None,
     zn_step: float = 0.01,
+    progress: Callable[[int, int | None], None] | None = None,
 ) -> TuningResult:
     """Tune ``controller`` on ``plant`` with ``method``.
 
@@ -110,6 +112,9 @@ def tune(
         Search box for ga/pso/de (default :func:`default_bounds`).
     rng : numpy.random.Generator, optional
         Required for ga/pso/de (seeded: same seed, same result).
+    progress : callable, optional
+        ga/pso/de: called after each generation with ``(done, total)`` (``total`` None for
+        de, whose iteration count is adaptive).
 
     Returns
     -------
@@ -151,12 +156,27 @@ def tune(
     box = bounds if bounds is not None else default_bounds(controller)
     if box.names != names:
         raise TuningError(f"bounds are for {box.names}, the {controller} gains are {names}")
+    search: Any = objective
+    if progress is not None:
+        # One objective call evaluates one generation (GA) / iteration (PSO): count them.
+        total = (
+            (ga_options or GAOptions()).generations + 1 if method == "ga"
+            else (pso_options or PSOOptions()).iterations + 1 if method == "pso" else None
+        )  # fmt: skip
+        calls = [0]
+
+        def search(P: FloatArray) -> FloatArray:
+            out = objective(P)
+            calls[0] += 1
+            progress(calls[0], total)
+            return out
+
     if method == "ga":
-        res = ga(objective, box, rng, ga_options)
+        res = ga(search, box, rng, ga_options)
     elif method == "pso":
-        res = pso(objective, box, rng, pso_options)
+        res = pso(search, box, rng, pso_options)
     else:
-        res = differential_evolution(objective, box, rng, **(de_options or {}))
+        res = differential_evolution(search, box, rng, **(de_options or {}))
     gains = {n: float(v) for n, v in zip(names, res.x, strict=True)}
     extra = {"options": res.options, "at_bound": _at_bound(res.x, box)}
     return TuningResult(

@@ -17,6 +17,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 from argon2 import PasswordHasher
 from argon2.exceptions import VerificationError
 from fastapi import Cookie, Depends, FastAPI, Header, HTTPException, Request, Response
@@ -61,6 +62,22 @@ class PatientIn(BaseModel):
     notes: str = Field(default="", max_length=5000)
 
 
+class TuneIn(BaseModel):
+    plant: str = Field(default="amiri2023:hip", max_length=100)
+    method: str = Field(default="pso", pattern="^(zn|relay|ga|pso|de)$")
+    controller: str = Field(default="pd", pattern="^(pd|pid)$")
+    saturate: bool = False
+    seed: int = Field(default=0, ge=0)
+
+
+class CampaignIn(BaseModel):
+    family: str = Field(default="amiri2023", pattern="^amiri20(19|23)$")
+    n_plants: int = Field(default=100, ge=1, le=2000)
+    perturb: float = Field(default=0.2, ge=0.0, lt=1.0)
+    duration_s: float = Field(default=10.0, gt=0, le=78.0)
+    seed: int = Field(default=0, ge=0)
+
+
 class SessionIn(BaseModel):
     patient_id: int
     controller: str = Field(default="imrac-zn", pattern="^(imrac|imrac-zn|mrac|pd|pid)$")
@@ -80,6 +97,7 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
     app = FastAPI(title="imrac", version="0.1.0",
                   description="Clinician and patient interface of imrac")  # fmt: skip
     live: dict[str, LiveSession | None] = {"current": None}
+    jobs: dict[int, dict[str, Any]] = {}
     lock = threading.Lock()
     static = Path(str(resources.files("imrac.web") / "static"))
 
@@ -320,6 +338,79 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
                 time.sleep(0.04)
 
         return StreamingResponse(events(), media_type="text/event-stream")
+
+    # ----------------------------------------------------------------- tuning
+
+    @app.post("/api/tune", status_code=202)
+    def start_tuning(body: TuneIn, user: Mutating) -> dict[str, Any]:
+        physio(user)
+        from ..plants import PRESETS
+
+        if body.plant not in PRESETS:
+            raise HTTPException(422, f"unknown plant {body.plant!r}; known: {', '.join(PRESETS)}")
+        job_id = len(jobs) + 1
+        job: dict[str, Any] = {
+            "id": job_id, "status": "running", "done": 0, "total": None,
+            "settings": body.model_dump(), "result": None, "error": None,
+        }  # fmt: skip
+        jobs[job_id] = job
+
+        def progress(done: int, total: int | None) -> None:
+            job["done"], job["total"] = done, total
+
+        def work() -> None:
+            from ..tuning import TuningError, tune
+
+            try:
+                r = tune(body.plant, body.method, controller=body.controller,  # type: ignore[arg-type]
+                         saturate=body.saturate, rng=np.random.default_rng(body.seed),
+                         progress=progress)  # fmt: skip
+                job["result"] = {"gains": r.gains, "objective": r.objective,
+                                 "wall_s": r.wall_time_s}  # fmt: skip
+                job["status"] = "done"
+            except (TuningError, ValueError) as exc:
+                job["error"], job["status"] = str(exc), "error"
+
+        threading.Thread(target=work, daemon=True, name=f"imrac-tune-{job_id}").start()
+        return {"job_id": job_id, "status": "running"}
+
+    @app.post("/api/campaign", status_code=202)
+    def start_campaign(body: CampaignIn, user: Mutating) -> dict[str, Any]:
+        physio(user)
+        from ..campaign import CampaignSpec
+
+        spec = CampaignSpec(family=body.family, n_plants=body.n_plants, perturb=body.perturb,
+                            duration_s=body.duration_s, seed=body.seed,
+                            chunk=max(10, body.n_plants // 10))  # fmt: skip
+        job_id = len(jobs) + 1
+        job: dict[str, Any] = {
+            "id": job_id, "status": "running", "done": 0, "total": spec.n_chunks,
+            "settings": body.model_dump(), "result": None, "error": None,
+        }  # fmt: skip
+        jobs[job_id] = job
+
+        def chunk_done(_i: int) -> None:
+            job["done"] += 1
+
+        def work() -> None:
+            from ..campaign import CampaignError, run_campaign
+
+            try:
+                r = run_campaign(spec, progress=None, on_chunk=chunk_done)
+                job["result"] = r.to_dict()
+                job["status"] = "done"
+            except (CampaignError, ValueError) as exc:
+                job["error"], job["status"] = str(exc), "error"
+
+        threading.Thread(target=work, daemon=True, name=f"imrac-campaign-{job_id}").start()
+        return {"job_id": job_id, "status": "running"}
+
+    @app.get("/api/jobs/{job_id}")
+    def job_state(job_id: int, auth: Auth) -> dict[str, Any]:
+        physio(auth[0])
+        if job_id not in jobs:
+            raise HTTPException(404, f"no job {job_id}")
+        return dict(jobs[job_id])
 
     @app.get("/api/sessions")
     def sessions(auth: Auth, patient_id: int | None = None) -> list[dict[str, Any]]:

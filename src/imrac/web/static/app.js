@@ -75,6 +75,7 @@ async function loadPatients() {
 
 async function select(p) {
   patientId = p.id;
+  for (const el of $("patient-form").elements) if (el.name && p[el.name] !== undefined) el.value = p[el.name];
   $("selected-patient").textContent = `for ${p.name}`;
   $("history-patient").textContent = `of ${p.name}`;
   for (const li of $("patients").children) li.classList.toggle("selected", Number(li.dataset.id) === p.id);
@@ -89,10 +90,19 @@ $("patient-form").addEventListener("submit", async (ev) => {
   } catch (e) { say(e.message); }
 });
 
+$("update-patient").addEventListener("click", async () => {
+  if (patientId === null) { say("select a patient first"); return; }
+  try {
+    const p = await api("PUT", `/api/patients/${patientId}`, formData($("patient-form")));
+    say(`updated ${p.name}`); await loadPatients();
+  } catch (e) { say(e.message); }
+});
+
 $("session-form").addEventListener("submit", async (ev) => {
   ev.preventDefault();
   if (patientId === null) { say("select a patient first"); return; }
   const body = formData(ev.target); body.patient_id = patientId;
+  if (body.strides === null) delete body.strides;
   try {
     const r = await api("POST", "/api/sessions", body);
     buffer = []; seq = 0; fault(""); say(`session ${r.session_id} running`);
@@ -164,7 +174,10 @@ function drawLive() {
   plot("plot-volt", [0, 1, 2, 3].map((j) => ({ y: col("voltage_v", j, 1) })));
   plot("plot-err", [0, 1, 2, 3].map((j) => ({ y: buffer.map((x) => (x.desired_rad[j] - x.measured_rad[j]) * DEG) })));
   const last = buffer[buffer.length - 1];
-  if (last && last.gains.length) $("gains").textContent = last.gains.map((v) => v.toFixed(3)).join(", ");
+  if (last && last.gains.length) {
+    $("gains").textContent = last.gains.map((v) => v.toFixed(3)).join(", ");
+    plot("plot-gains", last.gains.map((_, g) => ({ y: buffer.map((x) => x.gains[g]) })));
+  }
 }
 
 function drawPatient(last) {
@@ -206,6 +219,48 @@ async function loadHistory(table) {
   }
   if ($("plot-progress") && progress.length) plot("plot-progress", [{ y: progress }]);
 }
+
+$("tune-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  let job;
+  try { job = await api("POST", "/api/tune", formData(ev.target)); } catch (e) { say(e.message); return; }
+  $("tune-result").textContent = "";
+  const timer = setInterval(async () => {
+    let j;
+    try { j = await api("GET", `/api/jobs/${job.job_id}`); } catch (e) { clearInterval(timer); say(e.message); return; }
+    $("tune-bar").max = j.total || 1; $("tune-bar").value = j.total ? j.done : 0;
+    $("tune-progress").textContent = j.total ? `${j.done}/${j.total}` : (j.status === "running" ? `${j.done} …` : "");
+    if (j.status !== "running") {
+      clearInterval(timer);
+      $("tune-result").textContent = j.status === "done"
+        ? `gains: ${Object.entries(j.result.gains).map(([k, v]) => `${k} = ${v.toFixed(4)}`).join(", ")}; objective ${j.result.objective.toPrecision(4)}`
+        : `error: ${j.error}`;
+    }
+  }, 200);
+});
+
+function watchJob(jobId, bar, text, result, done) {
+  const timer = setInterval(async () => {
+    let j;
+    try { j = await api("GET", `/api/jobs/${jobId}`); } catch (e) { clearInterval(timer); say(e.message); return; }
+    $(bar).max = j.total || 1; $(bar).value = j.total ? j.done : 0;
+    $(text).textContent = j.total ? `${j.done}/${j.total}` : (j.status === "running" ? `${j.done} …` : "");
+    if (j.status !== "running") {
+      clearInterval(timer);
+      $(result).textContent = j.status === "done" ? done(j.result) : `error: ${j.error}`;
+    }
+  }, 200);
+}
+
+$("campaign-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  try {
+    const job = await api("POST", "/api/campaign", formData(ev.target));
+    $("campaign-result").textContent = "";
+    watchJob(job.job_id, "campaign-bar", "campaign-progress", "campaign-result", (r) =>
+      Object.entries(r.summary).map(([c, js]) => `${c}: hip RMS p50 ${(js.hip.rms_p50 * DEG).toFixed(2)}°, knee ${(js.knee.rms_p50 * DEG).toFixed(2)}°, diverged ${(100 * js.hip.diverged).toFixed(0)}%`).join("; "));
+  } catch (e) { say(e.message); }
+});
 
 async function showPast(id) {
   // A past session in the same plots as the live one (every 40th sample: 25 Hz).
