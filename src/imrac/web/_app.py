@@ -341,68 +341,64 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
 
     # ----------------------------------------------------------------- tuning
 
+    job_lock = threading.Lock()
+
+    def background(kind: str, settings: dict[str, Any], total: int | None, fn: Any) -> int:
+        """Run ``fn(job)`` in a thread; it sets ``job["result"]`` and updates ``done``."""
+        with job_lock:
+            job_id = len(jobs) + 1
+            job: dict[str, Any] = {
+                "id": job_id, "kind": kind, "status": "running", "done": 0, "total": total,
+                "settings": settings, "result": None, "error": None,
+            }  # fmt: skip
+            jobs[job_id] = job
+
+        def work() -> None:
+            try:
+                job["result"] = fn(job)
+                job["status"] = "done"
+            except ValueError as exc:  # TuningError, CampaignError: bad settings
+                job["error"], job["status"] = str(exc), "error"
+
+        threading.Thread(target=work, daemon=True, name=f"imrac-{kind}-{job_id}").start()
+        return job_id
+
     @app.post("/api/tune", status_code=202)
     def start_tuning(body: TuneIn, user: Mutating) -> dict[str, Any]:
         physio(user)
         from ..plants import PRESETS
+        from ..tuning import tune
 
         if body.plant not in PRESETS:
             raise HTTPException(422, f"unknown plant {body.plant!r}; known: {', '.join(PRESETS)}")
-        job_id = len(jobs) + 1
-        job: dict[str, Any] = {
-            "id": job_id, "status": "running", "done": 0, "total": None,
-            "settings": body.model_dump(), "result": None, "error": None,
-        }  # fmt: skip
-        jobs[job_id] = job
 
-        def progress(done: int, total: int | None) -> None:
-            job["done"], job["total"] = done, total
+        def run(job: dict[str, Any]) -> dict[str, Any]:
+            def progress(done: int, total: int | None) -> None:
+                job["done"], job["total"] = done, total
 
-        def work() -> None:
-            from ..tuning import TuningError, tune
+            r = tune(body.plant, body.method, controller=body.controller,  # type: ignore[arg-type]
+                     saturate=body.saturate, rng=np.random.default_rng(body.seed),
+                     progress=progress)  # fmt: skip
+            return {"gains": r.gains, "objective": r.objective, "wall_s": r.wall_time_s}
 
-            try:
-                r = tune(body.plant, body.method, controller=body.controller,  # type: ignore[arg-type]
-                         saturate=body.saturate, rng=np.random.default_rng(body.seed),
-                         progress=progress)  # fmt: skip
-                job["result"] = {"gains": r.gains, "objective": r.objective,
-                                 "wall_s": r.wall_time_s}  # fmt: skip
-                job["status"] = "done"
-            except (TuningError, ValueError) as exc:
-                job["error"], job["status"] = str(exc), "error"
-
-        threading.Thread(target=work, daemon=True, name=f"imrac-tune-{job_id}").start()
-        return {"job_id": job_id, "status": "running"}
+        return {"job_id": background("tune", body.model_dump(), None, run), "status": "running"}
 
     @app.post("/api/campaign", status_code=202)
     def start_campaign(body: CampaignIn, user: Mutating) -> dict[str, Any]:
         physio(user)
-        from ..campaign import CampaignSpec
+        from ..campaign import CampaignSpec, run_campaign
 
         spec = CampaignSpec(family=body.family, n_plants=body.n_plants, perturb=body.perturb,
                             duration_s=body.duration_s, seed=body.seed,
                             chunk=max(10, body.n_plants // 10))  # fmt: skip
-        job_id = len(jobs) + 1
-        job: dict[str, Any] = {
-            "id": job_id, "status": "running", "done": 0, "total": spec.n_chunks,
-            "settings": body.model_dump(), "result": None, "error": None,
-        }  # fmt: skip
-        jobs[job_id] = job
 
-        def chunk_done(_i: int) -> None:
-            job["done"] += 1
+        def run(job: dict[str, Any]) -> dict[str, Any]:
+            def chunk_done(_i: int) -> None:
+                job["done"] += 1
 
-        def work() -> None:
-            from ..campaign import CampaignError, run_campaign
+            return run_campaign(spec, progress=None, on_chunk=chunk_done).to_dict()
 
-            try:
-                r = run_campaign(spec, progress=None, on_chunk=chunk_done)
-                job["result"] = r.to_dict()
-                job["status"] = "done"
-            except (CampaignError, ValueError) as exc:
-                job["error"], job["status"] = str(exc), "error"
-
-        threading.Thread(target=work, daemon=True, name=f"imrac-campaign-{job_id}").start()
+        job_id = background("campaign", body.model_dump(), spec.n_chunks, run)
         return {"job_id": job_id, "status": "running"}
 
     @app.get("/api/jobs/{job_id}")
