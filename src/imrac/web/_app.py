@@ -8,11 +8,12 @@ nothing; every motor-control endpoint requires the physiotherapist role.  A sess
 would leave the patient's range of motion is refused before anything moves.
 """
 
+import contextlib
 import math
 import secrets
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any
@@ -94,7 +95,14 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
     """The ASGI application over the store ``db`` (SQLite path or database URL)."""
     engine: Engine = engine_for(db)
     make_session = sessionmaker(engine, expire_on_commit=False)
-    app = FastAPI(title="imrac", version="0.1.0",
+
+    @contextlib.asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        yield
+        # Close the pooled connections (PostgreSQL drivers complain about leaked ones).
+        engine.dispose()
+
+    app = FastAPI(title="imrac", version="0.1.0", lifespan=lifespan,
                   description="Clinician and patient interface of imrac")  # fmt: skip
     live: dict[str, LiveSession | None] = {"current": None}
     jobs: dict[int, dict[str, Any]] = {}
