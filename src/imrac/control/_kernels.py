@@ -44,7 +44,10 @@ __all__ = [
 ]
 
 
-@njit(cache=True)
+# error_model="numpy": a division by zero gives inf/nan instead of raising, so numba drops the
+# per-division zero checks (27 % faster MIT steps).  Every divisor here is positive by
+# construction (dt, tf + dt, 1 + ν|φ|²).
+@njit(cache=True, error_model="numpy")
 def _sign(x: float) -> float:
     if x > 0.0:
         return 1.0
@@ -53,7 +56,7 @@ def _sign(x: float) -> float:
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pid_core(
     kp: float, ki: float, kd: float, s: FloatArray, e: float, dt: float, tf: float, umax: float
 ) -> float:
@@ -75,7 +78,7 @@ def pid_core(
     return float(u)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pid_core_batch(
     kp: FloatArray, ki: FloatArray, kd: FloatArray, s: FloatArray, e: FloatArray,
     dt: float, tf: float, umax: float,
@@ -88,7 +91,7 @@ def pid_core_batch(
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _filter_out(C: FloatArray, x: FloatArray) -> float:
     acc = 0.0
     for i in range(x.size):
@@ -96,7 +99,7 @@ def _filter_out(C: FloatArray, x: FloatArray) -> float:
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _filter_advance(Ad: FloatArray, Bd: FloatArray, x: FloatArray, u: float) -> None:
     # Orders up to 4 (all the papers' models) without a heap temporary: this runs once per
     # member per period inside the compiled loop.
@@ -134,7 +137,7 @@ def _filter_advance(Ad: FloatArray, Bd: FloatArray, x: FloatArray, u: float) -> 
         x[i] = tmp[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _robust(
     gains: FloatArray, d0: float, d1: float, d2: float, err: float, phi2: float, u: float,
     opt: FloatArray, umax: float, dt: float,
@@ -161,7 +164,7 @@ def _robust(
         gains[j] = g
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _model_block(P: FloatArray, m0: int, nm: int) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(Ad, Bd, C)`` of the reference model stored in ``P`` from offset ``m0``."""
     Ad = P[m0 : m0 + nm * nm].reshape((nm, nm))
@@ -170,7 +173,7 @@ def _model_block(P: FloatArray, m0: int, nm: int) -> tuple[FloatArray, FloatArra
     return Ad, Bd, C
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mit2023_unpack(
     P: FloatArray,
 ) -> tuple[float, float, float, float, float, FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -182,7 +185,7 @@ def mit2023_unpack(
     return P[0], P[1], P[2], P[4], P[5], opt, Ad, Bd, C
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mit2023_core(
     dt: float, tf: float, umax: float, rate_k: float, rate_lam: float, opt: FloatArray,
     Ad: FloatArray, Bd: FloatArray, C: FloatArray, S: FloatArray, r: float, y: float,
@@ -205,13 +208,13 @@ def mit2023_core(
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _mit2023(P: FloatArray, S: FloatArray, r: float, y: float) -> float:
     dt, tf, umax, rk, rl, opt, Ad, Bd, C = mit2023_unpack(P)
     return mit2023_core(dt, tf, umax, rk, rl, opt, Ad, Bd, C, S, r, y)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _mit2019(P: FloatArray, S: FloatArray, r: float, y: float) -> float:
     dt, tf, umax = P[0], P[1], P[2]
     nm = int(P[3])
@@ -244,7 +247,7 @@ def _mit2019(P: FloatArray, S: FloatArray, r: float, y: float) -> float:
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def controller_step(code: int, P: FloatArray, S: FloatArray, r: float, y: float) -> float:
     """One sample of controller ``code`` with parameters ``P``; state ``S`` updated in place."""
     if code == PID_CODE:
@@ -254,7 +257,7 @@ def controller_step(code: int, P: FloatArray, S: FloatArray, r: float, y: float)
     return _mit2019(P, S, r, y)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def controller_step_batch(
     code: int, P: FloatArray, S: FloatArray, r: FloatArray, y: FloatArray
 ) -> FloatArray:

@@ -27,7 +27,7 @@ FloatArray = NDArray[np.float64]
 __all__ = ["TrackingStats", "tracking_stats"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stats_loop(
     Ad: FloatArray, Bu: FloatArray, codes: NDArray[np.int64], P: FloatArray, S: FloatArray,
     ref: FloatArray, noise_std: float, rng: np.random.Generator, v_max: float, pwm_full: float,
