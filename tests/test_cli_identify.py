@@ -23,6 +23,8 @@ from imrac.plants import PRESETS
 from imrac.runtime.loop import Sample
 from imrac.store import SessionRecorder
 
+from .cli_helpers import usage_error
+
 DT = 1e-3
 HIP = PRESETS["amiri2023:hip"]
 # The preset's coefficients as printed in the paper (Amiri et al. 2023, Table 2).
@@ -46,20 +48,6 @@ def run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict[str, Any]:
     assert code == 0, err
     doc: dict[str, Any] = json.loads(out)
     return doc
-
-
-def usage_error(capsys: pytest.CaptureFixture[str], argv: list[str], *words: str) -> str:
-    code = main(argv)
-    out, err = capsys.readouterr()
-    assert code == 2, (argv, out, err)
-    assert "Traceback" not in err and "Traceback" not in out
-    lines = err.splitlines()
-    assert len(lines) == 1 and err.endswith("\n"), err
-    assert lines[0].startswith("imrac: error:"), err
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    assert out == ""
-    return lines[0]
 
 
 def files(root: Path) -> set[Path]:

@@ -15,27 +15,13 @@ from imrac.cli import main
 from imrac.runtime.loop import Sample
 from imrac.store import SessionRecorder
 
+from .cli_helpers import usage_error
+
 RUN = ["run", "--device", "virtual", "--controller", "pd", "--duration", "0.1"]
 
 
 def _files(root: Path) -> set[Path]:
     return set(root.rglob("*"))
-
-
-def _usage_error(
-    capsys: pytest.CaptureFixture[str], argv: list[str], *words: str
-) -> tuple[str, str]:
-    code = main(argv)
-    out, err = capsys.readouterr()
-    assert code == 2, (argv, out, err)
-    assert "Traceback" not in err and "Traceback" not in out
-    lines = err.splitlines()
-    assert len(lines) == 1 and err.endswith("\n"), err
-    assert lines[0].startswith("imrac: error: "), err
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    assert out == ""
-    return out, err
 
 
 @pytest.fixture
@@ -93,7 +79,7 @@ def test_run_rejects_bad_input_before_recording(
 ) -> None:
     argv, words = RUN_CASES[case]
     before = _files(workdir)
-    _usage_error(capsys, [*argv, "--record", str(workdir / "s.db")], *words)
+    usage_error(capsys, [*argv, "--record", str(workdir / "s.db")], *words)
     assert _files(workdir) == before  # no session store created
 
 
@@ -110,7 +96,7 @@ def test_run_rejects_a_bad_trajectory_csv(
 ) -> None:
     traj = _csv(workdir / "traj.csv", rows)
     before = _files(workdir)
-    _usage_error(
+    usage_error(
         capsys, [*RUN, "--trajectory", str(traj), "--record", str(workdir / "s.db")], *words
     )
     assert _files(workdir) == before
@@ -120,7 +106,7 @@ def test_run_rejects_a_record_path_in_a_missing_directory(
     capsys: pytest.CaptureFixture[str], workdir: Path
 ) -> None:
     target = workdir / "no" / "such" / "s.db"
-    _usage_error(capsys, [*RUN, "--record", str(target)], "--record", "does not exist")
+    usage_error(capsys, [*RUN, "--record", str(target)], "--record", "does not exist")
     assert not (workdir / "no").exists()
 
 
@@ -130,7 +116,7 @@ def test_run_on_a_missing_serial_port_is_one_line(
     before = _files(workdir)
     argv = [*RUN, "--family", "amiri2023"]
     argv[2] = "serial:/nonexistent/port"
-    _usage_error(capsys, argv, "/nonexistent/port")
+    usage_error(capsys, argv, "/nonexistent/port")
     assert _files(workdir) == before
 
 
@@ -152,7 +138,7 @@ def test_device_side_commands_reject_bad_input(
     capsys: pytest.CaptureFixture[str], workdir: Path, argv: list[str], words: list[str]
 ) -> None:
     before = _files(workdir)
-    _usage_error(capsys, argv, *words)
+    usage_error(capsys, argv, *words)
     assert _files(workdir) == before
 
 
@@ -171,9 +157,9 @@ def small_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_sessions_on_a_missing_db(capsys: pytest.CaptureFixture[str], workdir: Path) -> None:
-    _usage_error(capsys, ["sessions", "--db", "/nonexistent.db"], "/nonexistent.db")
+    usage_error(capsys, ["sessions", "--db", "/nonexistent.db"], "/nonexistent.db")
     assert not Path("/nonexistent.db").exists()
-    _usage_error(capsys, ["sessions", "--db", "missing.db"], "missing.db")
+    usage_error(capsys, ["sessions", "--db", "missing.db"], "missing.db")
     assert _files(workdir) == set()
 
 
@@ -181,7 +167,7 @@ def test_export_rejects_a_bad_extension(
     capsys: pytest.CaptureFixture[str], workdir: Path, small_db: Path
 ) -> None:
     argv = ["export", "--db", str(small_db), "--session", "1", "--out", "x.txt"]
-    _usage_error(capsys, argv, "x.txt")
+    usage_error(capsys, argv, "x.txt")
     assert _files(workdir) == set()
 
 
@@ -189,7 +175,7 @@ def test_export_rejects_an_unknown_session(
     capsys: pytest.CaptureFixture[str], workdir: Path, small_db: Path
 ) -> None:
     argv = ["export", "--db", str(small_db), "--session", "99", "--out", "x.csv"]
-    _usage_error(capsys, argv, "99")
+    usage_error(capsys, argv, "99")
     assert _files(workdir) == set()
     # The database is untouched: still the one session of five samples.
     assert main(["sessions", "--db", str(small_db), "--json"]) == 0

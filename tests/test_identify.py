@@ -153,7 +153,6 @@ def test_nonlinear_virtual_exoskeleton_knee_continuous_voltage() -> None:
 
 
 def test_residual_analysis_white_for_white_noise_only() -> None:
-    m = PRESETS["amiri2023:hip"]
     u, y = record("amiri2023:hip", seconds=20.0, seed=7)
     noisy = y + np.random.default_rng(0).normal(0.0, 0.01 * np.std(y), y.size)
     r = identify(IdentificationData(np.arange(u.size) * DT, u, noisy))
@@ -162,7 +161,6 @@ def test_residual_analysis_white_for_white_noise_only() -> None:
     # A wrong (first-order) model leaves structure in the residual.
     low = identify(IdentificationData(np.arange(u.size) * DT, u, noisy), ModelStructure(order=1))
     assert low.residuals.whiteness_share_outside > 0.5
-    assert m.b > 0
 
 
 @pytest.mark.parametrize(

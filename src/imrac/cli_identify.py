@@ -6,15 +6,13 @@ import argparse
 import json
 import math
 import os
-import signal
 import tempfile
-import threading
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import numpy as np
 
+from .cli_runtime import _number, stop_signals
 from .metrics._json import json_value
 
 __all__ = ["IdentifyUsageError", "add_identify_parsers"]
@@ -30,21 +28,6 @@ marked by ``settings["lead_in_samples"]``."""
 
 class IdentifyUsageError(Exception):
     """Bad identification input (one line, exit 2)."""
-
-
-def _number(name: str, lo: float, strict: bool = True) -> Any:
-    def conv(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(v) or (v <= lo if strict else v < lo):
-            raise argparse.ArgumentTypeError(
-                f"{name} must be {'>' if strict else '>='} {lo:g}, got {text!r}"
-            )
-        return v
-
-    return conv
 
 
 def _load_data(args: argparse.Namespace) -> Any:
@@ -256,12 +239,6 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         except StoreError as exc:
             device.close()
             raise IdentifyUsageError(str(exc).splitlines()[0]) from None
-    stop = threading.Event()
-
-    def on_stop(signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    old = {s: signal.signal(s, on_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     rows: list[tuple[float, float, float]] = []
 
     def keep(s: Any) -> None:
@@ -294,15 +271,14 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     posture = np.array([0.0, knee_hold, 0.0, knee_hold])
 
     try:
-        report = run_realtime(
-            device, ExcitationPlayer(u, j, 4, dt, hold=hold, closed_loop=args.closed_loop),
-            np.tile(posture, (u.size, 1)),
-            SafetyLayer(4, SafetyConfig()), LoopConfig(rate_hz=args.rate), recorder=recorder,
-            stop=stop, on_sample=keep,
-        )  # fmt: skip
+        with stop_signals() as stop:
+            report = run_realtime(
+                device, ExcitationPlayer(u, j, 4, dt, hold=hold, closed_loop=args.closed_loop),
+                np.tile(posture, (u.size, 1)),
+                SafetyLayer(4, SafetyConfig()), LoopConfig(rate_hz=args.rate),
+                recorder=recorder, stop=stop, on_sample=keep,
+            )  # fmt: skip
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
         device.close()
     summary = report.to_dict()
     summary.update(joint=args.joint, signal=args.signal, amplitude_v=args.amplitude_v,

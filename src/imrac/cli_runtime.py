@@ -8,12 +8,14 @@ exits with status 3.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import signal
 import sys
 import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -63,6 +65,30 @@ def _host_port(flag: str, text: str) -> tuple[str, int]:
     if not 0 <= port < 65536:
         raise RuntimeUsageError(f"{flag}: port must be in 0..65535, got {port}")
     return host.strip("[]"), port
+
+
+@contextlib.contextmanager
+def stop_signals(on_usr1: Callable[[], None] | None = None) -> Iterator[threading.Event]:
+    """While the block runs, SIGINT and SIGTERM set the yielded event (the loop then commands
+    zero and returns) and SIGUSR1 calls ``on_usr1``; the previous handlers come back after."""
+    stop = threading.Event()
+
+    def on_stop(_signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    def on_user(_signum: int, _frame: FrameType | None) -> None:
+        if on_usr1 is not None:
+            on_usr1()
+
+    wanted = [(signal.SIGINT, on_stop), (signal.SIGTERM, on_stop)]
+    if on_usr1 is not None:
+        wanted.append((signal.SIGUSR1, on_user))
+    old = {sig: signal.signal(sig, handler) for sig, handler in wanted}
+    try:
+        yield stop
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def _gains(text: str, n: int) -> dict[str, tuple[float, ...]]:
@@ -249,42 +275,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
             device.send_zero()
             device.close()
             raise RuntimeUsageError(str(exc)) from None
-    stop = threading.Event()
     estop = threading.Event()
-
-    def on_stop(signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    def on_estop(signum: int, _frame: FrameType | None) -> None:
-        estop.set()
-
-    old = {
-        s: signal.signal(s, h)
-        for s, h in (
-            (signal.SIGINT, on_stop),
-            (signal.SIGTERM, on_stop),
-            (signal.SIGUSR1, on_estop),
+    with stop_signals(on_usr1=estop.set) as stop:
+        # From here on Ctrl-C / SIGTERM stop the motors and SIGUSR1 is an e-stop.
+        print(
+            f"imrac run: {args.controller} on {device.description} at {args.rate:g} Hz "
+            "(Ctrl-C stops, SIGUSR1 is an emergency stop)",
+            file=sys.stderr,
+            flush=True,
         )
-    }
-    # From here on Ctrl-C / SIGTERM stop the motors and SIGUSR1 is an e-stop.
-    print(
-        f"imrac run: {args.controller} on {device.description} at {args.rate:g} Hz "
-        "(Ctrl-C stops, SIGUSR1 is an emergency stop)",
-        file=sys.stderr,
-        flush=True,
-    )
-    try:
-        if recorder is not None:
-            recorder.set_gain_names(gain_names(plan["controller"]))
-            recorder.mark_start()
-        report = run_realtime(
-            device, plan["controller"], plan["reference"], safety,
-            LoopConfig(rate_hz=args.rate), recorder=recorder, stop=stop, estop=estop,
-        )  # fmt: skip
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        device.close()
+        try:
+            if recorder is not None:
+                recorder.set_gain_names(gain_names(plan["controller"]))
+                recorder.mark_start()
+            report = run_realtime(
+                device, plan["controller"], plan["reference"], safety,
+                LoopConfig(rate_hz=args.rate), recorder=recorder, stop=stop, estop=estop,
+            )  # fmt: skip
+        finally:
+            device.close()
     out = report.to_dict()
     out["controller"] = args.controller
     out["family"] = plan["family"]
@@ -339,30 +348,21 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
         raise RuntimeUsageError(str(exc)) from None
     exo = VirtualExoskeleton(args.family, firmware=firmware)
     master, slave, path = open_pty()
-    stop = threading.Event()
     server = PtyDevice(exo, master, faults)
-
-    def on_stop(signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    def on_toggle(signum: int, _frame: FrameType | None) -> None:
-        server.estop_toggle.set()
-
-    signal.signal(signal.SIGINT, on_stop)
-    signal.signal(signal.SIGTERM, on_stop)
-    signal.signal(signal.SIGUSR1, on_toggle)
-    print(path, flush=True)
-    try:
-        ended = server.serve(stop)
-    finally:
-        for fd in (master, slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-    print(f"virtual-device: {ended} after {exo.t:.3f} s", file=sys.stderr, flush=True)
-    # Unplugged, the process stays until it is told to stop, like the one still running.
-    stop.wait()
+    # SIGUSR1 toggles the virtual MCU's e-stop input.
+    with stop_signals(on_usr1=server.estop_toggle.set) as stop:
+        print(path, flush=True)
+        try:
+            ended = server.serve(stop)
+        finally:
+            for fd in (master, slave):
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        print(f"virtual-device: {ended} after {exo.t:.3f} s", file=sys.stderr, flush=True)
+        # Unplugged, the process stays until it is told to stop, like the one still running.
+        stop.wait()
     return 0
 
 
@@ -383,22 +383,16 @@ def _cmd_relay(args: argparse.Namespace) -> int:
         serial = SerialTransport(str(opts["port"]), int(str(opts["baud"])))
     except LinkError as exc:
         raise RuntimeUsageError(str(exc)) from None
-    stop = threading.Event()
-
-    def on_stop(signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_stop)
-    signal.signal(signal.SIGTERM, on_stop)
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
     try:
-        stats = run_relay(
-            serial, listen, stop, pc_timeout_s=args.pc_timeout_ms * 1e-3, log=log,
-            ready=lambda a: print(f"{a[0]}:{a[1]}", flush=True),
-        )  # fmt: skip
+        with stop_signals() as stop:
+            stats = run_relay(
+                serial, listen, stop, pc_timeout_s=args.pc_timeout_ms * 1e-3, log=log,
+                ready=lambda a: print(f"{a[0]}:{a[1]}", flush=True),
+            )  # fmt: skip
     except OSError as exc:
         raise RuntimeUsageError(f"--listen {args.listen}: {exc}") from None
     finally:

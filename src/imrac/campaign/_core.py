@@ -183,7 +183,6 @@ def run_chunk(spec: CampaignSpec, i: int) -> dict[str, FloatArray]:
         raise RuntimeError(f"chunk {i} fails on purpose (fail_chunks)")
     start, stop = spec.chunk_range(i)
     n = stop - start
-    seq = chunk_seed(spec, i)
     models = preset_family(spec.family)
     ref = gait_reference(
         stride_s=spec.stride_s, amplitude=spec.amplitude, duration_s=spec.duration_s, dt=spec.dt
@@ -193,6 +192,7 @@ def run_chunk(spec: CampaignSpec, i: int) -> dict[str, FloatArray]:
         "chunk": np.full(n, float(i)),
     }
     batches = {}
+    # Children of the chunk's seed, by spawn key: (i, 0) factors, (i, 1, c, j) noise.
     factor_rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(i, 0)))
     for j in JOINTS:
         m = models[j]
@@ -218,7 +218,6 @@ def run_chunk(spec: CampaignSpec, i: int) -> dict[str, FloatArray]:
             for metric in METRICS:
                 out[f"{name}_{j}_{metric}"] = np.asarray(st[metric], dtype=float)
             out[f"{name}_{j}_diverged"] = np.asarray(st["diverged"], dtype=float)
-    del seq
     return out
 
 

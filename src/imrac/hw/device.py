@@ -23,6 +23,7 @@ from ..plants._chain import voltage_to_pwm
 from .protocol import (
     NUM_MOTORS,
     Command,
+    ErrorKind,
     FrameReader,
     Heartbeat,
     Message,
@@ -191,8 +192,6 @@ class Device:
 
 
 def _unexpected(packet: Packet) -> ProtocolError:
-    from .protocol import ErrorKind
-
     return ProtocolError(
         ErrorKind.TYPE, f"host received a {type(packet.message).__name__}, not a STATUS"
     )
