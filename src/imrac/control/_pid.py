@@ -135,7 +135,7 @@ def pid_step(
         # One member, as the real-time loop calls it: no broadcasting machinery.
         s1 = np.array([state.integral, state.prev_error, state.derivative], dtype=np.float64)
         u1 = pid_core(
-            float(kp), float(ki), float(kd), s1, float(error), float(dt), float(filter_s),
+            float(kp), float(ki), float(kd), s1, 0, float(error), float(dt), float(filter_s),
             np.inf if u_max is None else float(u_max),
         )  # fmt: skip
         return np.float64(u1), PIDState(s1[0], s1[1], s1[2])  # type: ignore[return-value]

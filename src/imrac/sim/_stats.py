@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from ..control._kernels import MIT2023_CODE, controller_step, mit2023_core, mit2023_unpack
+from ..control._kernels import controller_step
 from ..plants._chain import ActuatorChain, SensorChain
 from ._compiled import actuate, quantise
 from ._sampled import DIVERGED_RAD, ZOHPlant
@@ -43,18 +43,12 @@ def _stats_loop(
     x = np.zeros(3)
     new = np.zeros(3)
     buf = np.zeros(max(delay, 1))
-    dummy = np.zeros(32)  # a well-formed 2023 row (model order 1) for the other laws
-    dummy[3] = 1.0
     for b in range(B):
         x[:] = 0.0
         buf[:] = 0.0
         Pb = P[b]
         Sb = S[b]
         code = codes[b]
-        # The 2023 law's parameters unpacked once per plant, not once per period.
-        dt_, tf_, um_, rk_, rl_, opt_, mAd, mBd, mC = mit2023_unpack(
-            Pb if code == MIT2023_CODE else dummy
-        )
         for k in range(K):
             th = x[0]
             e = ref[k] - th
@@ -75,10 +69,7 @@ def _stats_loop(
             y = quantise(seen, q)
             if noise_std > 0.0:
                 y += rng.normal(0.0, noise_std)
-            if code == MIT2023_CODE:
-                u = mit2023_core(dt_, tf_, um_, rk_, rl_, opt_, mAd, mBd, mC, Sb, ref[k], y)
-            else:
-                u = controller_step(code, Pb, Sb, ref[k], y)
+            u = controller_step(code, Pb, Sb, ref[k], y)
             vv = actuate(u, v_max, pwm_full)
             for a in range(3):
                 acc = Bu[b, a] * vv
