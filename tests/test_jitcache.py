@@ -1,0 +1,79 @@
+"""numba's cache and cross-module kernels: the stale-cache hazard and :mod:`imrac._jitcache`."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from imrac._jitcache import STAMP_NAME, purge_stale_caches
+
+KERNEL = """
+from numba import njit
+
+@njit(cache=True)
+def value():
+    return {v}
+"""
+
+LOOP = """
+from numba import njit
+from .kernel import value
+
+@njit(cache=True)
+def loop():
+    return value()
+"""
+
+
+def _package(tmp_path: Path, purge: bool) -> Path:
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    init = ""
+    if purge:
+        init = "from pathlib import Path\nfrom imrac._jitcache import purge_stale_caches\n"
+        init += "purge_stale_caches(Path(__file__).parent)\n"
+    (pkg / "__init__.py").write_text(init)
+    (pkg / "kernel.py").write_text(KERNEL.format(v=1))
+    (pkg / "loop.py").write_text(textwrap.dedent(LOOP))
+    return pkg
+
+
+def _run(tmp_path: Path) -> int:
+    out = subprocess.run(
+        [sys.executable, "-c", "from pkg.loop import loop; print(loop())"],
+        cwd=tmp_path, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    return int(out.stdout.strip())
+
+
+@pytest.mark.parametrize("purge", [False, True], ids=["numba-alone", "with-purge"])
+def test_edit_of_a_kernel_reaches_the_cached_caller(tmp_path: Path, purge: bool) -> None:
+    pkg = _package(tmp_path, purge)
+    assert _run(tmp_path) == 1
+    (pkg / "kernel.py").write_text(KERNEL.format(v=2))
+    # numba alone keeps the caller's stale machine code (the reason for the purge); if numba
+    # ever tracks cross-module dependencies, the first case fails and the purge can go.
+    assert _run(tmp_path) == (2 if purge else 1)
+
+
+def test_purge_only_when_the_numba_sources_change(tmp_path: Path) -> None:
+    pkg = _package(tmp_path, purge=False)
+    cache = pkg / "__pycache__"
+    cache.mkdir()
+    fake = cache / "loop.loop-7.py312.nbi"
+    fake.write_bytes(b"x")
+    assert purge_stale_caches(pkg) is True
+    assert not fake.exists()
+    assert (cache / STAMP_NAME).is_file()
+    fake.write_bytes(b"x")
+    assert purge_stale_caches(pkg) is False  # unchanged sources: the cache is kept
+    assert fake.exists()
+    (pkg / "notes.py").write_text("x = 1\n")  # no numba in it: not a kernel source
+    assert purge_stale_caches(pkg) is False
+    (pkg / "kernel.py").write_text(KERNEL.format(v=3))
+    assert purge_stale_caches(pkg) is True
+    assert not fake.exists()
