@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -42,22 +43,29 @@ def _package(tmp_path: Path, purge: bool) -> Path:
     return pkg
 
 
-def _run(tmp_path: Path) -> int:
+def _run(tmp_path: Path, env: dict[str, str]) -> int:
     out = subprocess.run(
         [sys.executable, "-c", "from pkg.loop import loop; print(loop())"],
-        cwd=tmp_path, capture_output=True, text=True, check=True,
+        cwd=tmp_path, capture_output=True, text=True, check=True, env={**os.environ, **env},
     )  # fmt: skip
     return int(out.stdout.strip())
 
 
+@pytest.mark.parametrize("where", ["in-tree", "NUMBA_CACHE_DIR"])
 @pytest.mark.parametrize("purge", [False, True], ids=["numba-alone", "with-purge"])
-def test_edit_of_a_kernel_reaches_the_cached_caller(tmp_path: Path, purge: bool) -> None:
+def test_edit_of_a_kernel_reaches_the_cached_caller(
+    tmp_path: Path, purge: bool, where: str
+) -> None:
     pkg = _package(tmp_path, purge)
-    assert _run(tmp_path) == 1
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")} if where != "in-tree" else {}
+    env.setdefault("NUMBA_CACHE_DIR", "")
+    assert _run(tmp_path, env) == 1
+    cached = list((tmp_path / "numba-cache").rglob("*.nbi")) + list(pkg.rglob("*.nbi"))
+    assert cached, "the first run left no cache"
     (pkg / "kernel.py").write_text(KERNEL.format(v=2))
     # numba alone keeps the caller's stale machine code (the reason for the purge); if numba
     # ever tracks cross-module dependencies, the first case fails and the purge can go.
-    assert _run(tmp_path) == (2 if purge else 1)
+    assert _run(tmp_path, env) == (2 if purge else 1)
 
 
 def test_purge_only_when_the_numba_sources_change(tmp_path: Path) -> None:

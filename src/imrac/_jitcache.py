@@ -43,10 +43,14 @@ def _cache_dirs(root: Path) -> list[Path]:
         from numba.core.caching import UserProvidedCacheLocator
     except ImportError:  # pragma: no cover - numba is a dependency
         return dirs
-    if config.CACHE_DIR:
+    cache_dir = str(getattr(config, "CACHE_DIR", "") or "")
+    if cache_dir:
         for sub in {p.parent for p in root.rglob("*.py")}:
-            name = UserProvidedCacheLocator.get_suitable_cache_subpath(str(sub / "x.py"))
-            dirs.append(Path(config.CACHE_DIR) / name)
+            # numba's own naming of a source directory's cache (a hash of the path).
+            name = UserProvidedCacheLocator.get_suitable_cache_subpath(  # type: ignore[no-untyped-call]
+                str(sub / "x.py")
+            )
+            dirs.append(Path(cache_dir) / str(name))
     return dirs
 
 
