@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -11,9 +12,12 @@ import pytest
 from imrac.campaign import CampaignError, CampaignSpec, run_campaign, run_chunk
 from imrac.campaign._core import perturbation_factors
 from imrac.cli import main
+from imrac.control import PerJoint
 from imrac.experiments import GaitExperiment, joint_controllers
-from imrac.plants import PRESETS, ActuatorChain, JointModel, SensorChain
+from imrac.plants import PRESETS, ActuatorChain, JointModel, LegModel, SensorChain, virtual_leg
+from imrac.plants._physical import default_links
 from imrac.sim import ZOHPlant, simulate_loop
+from imrac.sim._stats import leg_tracking_stats
 from imrac.trajectories import gait_reference
 
 SMALL = CampaignSpec(n_plants=12, chunk=4, duration_s=1.0, seed=7)
@@ -39,6 +43,79 @@ def test_chunk_statistics_equal_the_recorded_loop() -> None:
             tm = rec.tracking()
             np.testing.assert_allclose(out[f"{c}_{j}_rms"], tm.rms.ravel(), rtol=1e-12)
             np.testing.assert_allclose(out[f"{c}_{j}_me"], tm.me.ravel(), rtol=1e-12)
+
+
+@pytest.mark.parametrize("noise", [0.0, 2e-4])
+def test_leg_statistics_equal_the_recorded_loop(noise: float) -> None:
+    # The nonlinear leg through the stats kernel against the full record of simulate_loop on
+    # the same (perturbed) legs.  One leg with noise: both draw hip then knee per period from
+    # the same generator, so the streams agree; three legs without.
+    legs = [LegModel(virtual_leg("amiri2023:hip", "amiri2023:knee"))]
+    if noise == 0.0:
+        thigh, shank = default_links()
+        for f in (0.8, 1.2):
+            p = virtual_leg("amiri2023:hip", "amiri2023:knee")
+            legs.append(LegModel(replace(p, shank=replace(shank, mass_kg=f * shank.mass_kg),
+                                         thigh=replace(thigh, com_m=thigh.com_m / f))))  # fmt: skip
+    ref = gait_reference(duration_s=1.5).angles_rad
+    parts = joint_controllers(GaitExperiment(), "imrac-zn")[0]
+    sensor = SensorChain(counts_per_rev=8192, noise_std_rad=noise, delay_samples=2)
+    got = leg_tracking_stats(legs, (parts[0], parts[1]), ref, dt=1e-3, actuator=ActuatorChain(),
+                             sensor=sensor, rng=np.random.default_rng(5))  # fmt: skip
+    for i, leg in enumerate(legs):
+        rec = simulate_loop(
+            leg.discretize(1e-3), PerJoint(parts), ref, actuator=ActuatorChain(), sensor=sensor,
+            rng=np.random.default_rng(5),
+        )  # fmt: skip
+        tm = rec.tracking()
+        for ji, j in enumerate(("hip", "knee")):
+            assert not got[j]["diverged"][i]
+            np.testing.assert_allclose(got[j]["rms"][i], tm.rms[0, ji], rtol=1e-10)
+            np.testing.assert_allclose(got[j]["me"][i], tm.me[0, ji], rtol=1e-10)
+            np.testing.assert_allclose(got[j]["ae"][i], tm.ae[0, ji], rtol=1e-10)
+    assert len({float(got["knee"]["rms"][i]) for i in range(len(legs))}) == len(legs)
+
+
+def test_physical_chunk_statistics_equal_the_recorded_loop() -> None:
+    # target="physical": each leg rebuilt here by hand from the chunk's factor columns (not by
+    # perturbed_legs), run through simulate_loop's full record on the nonlinear leg.
+    spec = CampaignSpec(n_plants=2, chunk=2, duration_s=1.0, seed=4, noise_std_rad=0.0,
+                        target="physical", controllers=("mrac", "imrac-zn"))  # fmt: skip
+    out = run_chunk(spec, 0)
+    factor_cols = sorted(k for k in out if k.startswith("f_"))
+    assert len(factor_cols) == 2 * 4 + 2 * 7  # every link and motor field
+    f = np.column_stack([out[k] for k in factor_cols])
+    assert 0.8 <= f.min() and f.max() <= 1.2 and np.ptp(f) > 0.1
+    nominal = virtual_leg("amiri2023:hip", "amiri2023:knee")
+    ref = gait_reference(duration_s=1.0).angles_rad
+    sensor = SensorChain(counts_per_rev=8192, delay_samples=1)
+    for i in range(2):
+        parts = {}
+        for part in ("thigh", "shank", "hip_motor", "knee_motor"):
+            obj = getattr(nominal, part)
+            scaled = {}
+            for fld in obj.__dataclass_fields__:
+                scaled[fld] = getattr(obj, fld) * out[f"f_{part}_{fld}"][i]
+            parts[part] = type(obj)(**scaled)
+        leg = LegModel(type(nominal)(g=nominal.g, **parts))
+        for c in spec.controllers:
+            ctrls = joint_controllers(GaitExperiment(), c)[0]
+            rec = simulate_loop(leg.discretize(1e-3), PerJoint(ctrls), ref,
+                                actuator=ActuatorChain(), sensor=sensor)  # fmt: skip
+            tm = rec.tracking()
+            for ji, j in enumerate(("hip", "knee")):
+                np.testing.assert_allclose(out[f"{c}_{j}_rms"][i], tm.rms[0, ji], rtol=1e-10)
+                np.testing.assert_allclose(out[f"{c}_{j}_me"][i], tm.me[0, ji], rtol=1e-10)
+
+
+def test_physical_campaign_same_on_local_and_dask() -> None:
+    spec = CampaignSpec(n_plants=6, chunk=3, duration_s=0.5, seed=2, target="physical")
+    a = run_campaign(spec, executor="local", progress=None, workers=2)
+    b = run_campaign(spec, executor="dask-local", progress=None)
+    assert not a.failed and a.summary["n_plants"] == 6
+    assert a.table.keys() == b.table.keys()
+    for k in a.table:
+        np.testing.assert_array_equal(a.table[k], b.table[k], err_msg=k)
 
 
 @pytest.mark.parametrize("dist", ["loguniform", "normal"])
@@ -125,6 +202,19 @@ def test_cli_json_and_outputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert pq.read_table(out / "results.parquet").num_rows == 8
 
 
+def test_cli_physical_target(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "phys"
+    rc = main(["campaign", "--n-plants", "3", "--chunk", "3", "--duration", "0.5",
+               "--perturb-target", "physical", "--out", str(out), "--quiet"])  # fmt: skip
+    assert rc == 0
+    assert "nonlinear leg" in capsys.readouterr().out
+    import pyarrow.parquet as pq
+
+    cols = pq.read_table(out / "results.parquet").column_names
+    assert "f_hip_motor_resistance_ohm" in cols and "hip_f_b" not in cols
+    assert json.loads((out / "summary.json").read_text())["settings"]["target"] == "physical"
+
+
 @pytest.mark.parametrize(
     "argv",
     [
@@ -134,6 +224,7 @@ def test_cli_json_and_outputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         ["--executor", "bogus"],
         ["--chunk", "0"],
         ["--distribution", "gamma"],
+        ["--perturb-target", "masses"],
         ["--controllers", "foo"],
         ["--resume"],
         ["--duration", "-1"],

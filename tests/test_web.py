@@ -307,3 +307,13 @@ def test_campaign_from_the_page_reports_progress(app: TestClient) -> None:
     assert j["done"] == j["total"] == 4 and j["result"]["n_plants"] == 40
     assert {"mrac", "imrac-zn", "imrac"} <= set(j["result"]["summary"])
     assert app.post("/api/campaign", json={"n_plants": 0}, headers=h).status_code == 422
+    bad = {"n_plants": 4, "target": "masses"}
+    assert app.post("/api/campaign", json=bad, headers=h).status_code == 422
+    r = app.post("/api/campaign", json={"n_plants": 4, "duration_s": 0.3, "target": "physical"},
+                 headers=h)  # fmt: skip
+    jid = r.json()["job_id"]
+    while (j := app.get(f"/api/jobs/{jid}").json())["status"] == "running":
+        assert time.monotonic() - t0 < 240
+        time.sleep(0.1)
+    assert j["status"] == "done", j["error"]
+    assert j["result"]["settings"]["target"] == "physical"

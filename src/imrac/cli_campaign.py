@@ -34,7 +34,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     try:
         spec = CampaignSpec(
             family=args.plant, n_plants=args.n_plants, perturb=args.perturb,
-            distribution=args.distribution, controllers=controllers,
+            distribution=args.distribution, target=args.perturb_target, controllers=controllers,
             duration_s=args.duration, chunk=args.chunk, seed=args.seed,
             noise_std_rad=args.noise_std_rad, delay_samples=args.delay_samples,
             robust=args.robust, fail_chunks=fail,
@@ -79,8 +79,13 @@ def add_campaign_parser(sub: Any) -> None:
     c = sub.add_parser("campaign", help="Monte Carlo robustness over perturbed plants")
     c.add_argument("--plant", default="amiri2023", help="nominal family: amiri2023|amiri2019")
     c.add_argument("--n-plants", type=int, default=1000)
-    c.add_argument("--perturb", type=float, default=0.2, help="coefficient spread (0.2 = ±20 %%)")
+    c.add_argument("--perturb", type=float, default=0.2, help="relative spread (0.2 = ±20 %%)")
     c.add_argument("--distribution", choices=["loguniform", "normal"], default="loguniform")
+    c.add_argument(
+        "--perturb-target", choices=["coefficients", "physical"], default="coefficients",
+        help="scale the transfer-function coefficients of each joint (exact ZOH), or every "
+        "link and motor parameter of the virtual leg, simulated through the nonlinear model",
+    )  # fmt: skip
     c.add_argument("--controllers", default="mrac,imrac-zn,imrac")
     c.add_argument("--duration", type=float, default=78.0, help="s of walking")
     c.add_argument("--executor", default="local", help="local | dask-local | dask://HOST:PORT")

@@ -9,7 +9,7 @@ executor runs it.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -18,23 +18,40 @@ from numpy.typing import NDArray
 from ..experiments._gait import CONTROLLERS, JOINTS, GaitExperiment, joint_controllers
 from ..plants._chain import ActuatorChain, SensorChain
 from ..plants._joint import preset_family
+from ..plants._leg import LegModel, LegParams, virtual_leg
 from ..sim._sampled import ZOHPlant
-from ..sim._stats import tracking_stats
+from ..sim._stats import TrackingStats, leg_tracking_stats, tracking_stats
 from ..trajectories import gait_reference
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
     "DISTRIBUTIONS",
+    "PHYSICAL",
+    "TARGETS",
     "CampaignError",
     "CampaignSpec",
     "chunk_seed",
     "perturbation_factors",
+    "perturbed_legs",
     "run_chunk",
     "summarise",
 ]
 
 DISTRIBUTIONS: tuple[str, ...] = ("loguniform", "normal")
+TARGETS: tuple[str, ...] = ("coefficients", "physical")
+COEFFICIENTS: tuple[str, ...] = ("b", "a1", "a2", "a3", "a4")
+# The physical parameters perturbed in ``target="physical"`` (every field of the links and
+# motors of :class:`~imrac.plants.LegParams`; gravity is not a property of the plant).
+LINK_FIELDS: tuple[str, ...] = ("mass_kg", "length_m", "com_m", "inertia_kgm2")
+MOTOR_FIELDS: tuple[str, ...] = (
+    "resistance_ohm", "inductance_h", "torque_constant_nm_per_a", "back_emf_v_s_per_rad",
+    "gear_ratio", "rotor_inertia_kgm2", "viscous_friction_nms_per_rad",
+)  # fmt: skip
+PHYSICAL: tuple[tuple[str, str], ...] = tuple(
+    [(part, f) for part in ("thigh", "shank") for f in LINK_FIELDS]
+    + [(part, f) for part in ("hip_motor", "knee_motor") for f in MOTOR_FIELDS]
+)
 METRICS: tuple[str, ...] = ("me", "ae", "rms")
 
 
@@ -54,9 +71,15 @@ class CampaignSpec:
     n_plants : int
         Perturbed (hip, knee) plant pairs.
     perturb : float
-        Each coefficient ``b, a1..a4`` is scaled by a factor within ``[1 - perturb, 1 + perturb]``.
+        Each perturbed quantity is scaled by a factor within ``[1 - perturb, 1 + perturb]``.
     distribution : {"loguniform", "normal"}
         Log-uniform over that interval, or normal with σ = perturb / 2 truncated to it.
+    target : {"coefficients", "physical"}
+        ``coefficients``: the coefficients ``b, a1..a4`` of each joint's transfer function,
+        each joint simulated on its own (exact ZOH).  ``physical``: every link and motor
+        parameter of the virtual exoskeleton leg whose linearisation is the nominal pair of
+        models (:func:`~imrac.plants.virtual_leg`), simulated through the nonlinear coupled
+        leg (RK4) with both joints walking together.
     controllers : tuple of str
     duration_s, dt, stride_s, amplitude : float
         The walk (Schwartz 2008 gait) and the control period.
@@ -75,6 +98,7 @@ class CampaignSpec:
     n_plants: int = 1000
     perturb: float = 0.2
     distribution: str = "loguniform"
+    target: str = "coefficients"
     controllers: tuple[str, ...] = ("mrac", "imrac-zn", "imrac")
     duration_s: float = 78.0
     dt: float = 1e-3
@@ -99,6 +123,8 @@ class CampaignSpec:
             raise CampaignError(
                 f"distribution must be one of {', '.join(DISTRIBUTIONS)}, got {self.distribution!r}"
             )
+        if self.target not in TARGETS:
+            raise CampaignError(f"target must be one of {', '.join(TARGETS)}, got {self.target!r}")
         if not self.controllers:
             raise CampaignError("no controller given")
         for c in self.controllers:
@@ -144,14 +170,41 @@ def chunk_seed(spec: CampaignSpec, i: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(spec.seed, spawn_key=(i,))
 
 
-def perturbation_factors(spec: CampaignSpec, n: int, rng: np.random.Generator) -> FloatArray:
-    """Factors (n, 5) on ``b, a1, a2, a3, a4`` within ``[1 - perturb, 1 + perturb]``."""
+def perturbation_factors(
+    spec: CampaignSpec, n: int, rng: np.random.Generator, width: int = 5
+) -> FloatArray:
+    """Factors (n, width) within ``[1 - perturb, 1 + perturb]`` (default: ``b, a1..a4``)."""
     p = spec.perturb
     if p == 0:
-        return np.ones((n, 5))
+        return np.ones((n, width))
     if spec.distribution == "loguniform":
-        return np.exp(rng.uniform(math.log(1 - p), math.log(1 + p), size=(n, 5)))
-    return np.clip(1.0 + rng.normal(0.0, p / 2, size=(n, 5)), 1 - p, 1 + p)
+        return np.exp(rng.uniform(math.log(1 - p), math.log(1 + p), size=(n, width)))
+    return np.clip(1.0 + rng.normal(0.0, p / 2, size=(n, width)), 1 - p, 1 + p)
+
+
+def perturbed_legs(spec: CampaignSpec, factors: FloatArray) -> list[LegParams]:
+    """The nominal virtual leg with its :data:`PHYSICAL` parameters scaled by ``factors``.
+
+    Parameters
+    ----------
+    factors : ndarray (n, len(PHYSICAL))
+
+    Returns
+    -------
+    list of LegParams
+    """
+    models = preset_family(spec.family)
+    nominal = virtual_leg(models["hip"], models["knee"])
+    legs = []
+    for row in factors:
+        parts: dict[str, Any] = {}
+        for part in ("thigh", "shank", "hip_motor", "knee_motor"):
+            obj = getattr(nominal, part)
+            parts[part] = replace(obj, **{
+                f: getattr(obj, f) * row[k] for k, (pt, f) in enumerate(PHYSICAL) if pt == part
+            })  # fmt: skip
+        legs.append(replace(nominal, **parts))
+    return legs
 
 
 def _experiment(spec: CampaignSpec) -> GaitExperiment:
@@ -174,7 +227,8 @@ def run_chunk(spec: CampaignSpec, i: int) -> dict[str, FloatArray]:
     Returns
     -------
     dict of ndarray (chunk plants,)
-        ``plant``, ``chunk``, ``{joint}_f_{coef}``, ``{controller}_{joint}_{me|ae|rms}`` (rad,
+        ``plant``, ``chunk``, the factors (``{joint}_f_{coef}``, or ``f_{part}_{parameter}``
+        for physical perturbations), ``{controller}_{joint}_{me|ae|rms}`` (rad,
         NaN where diverged) and ``{controller}_{joint}_diverged`` (0/1).
     """
     if not 0 <= i < spec.n_chunks:
@@ -191,34 +245,55 @@ def run_chunk(spec: CampaignSpec, i: int) -> dict[str, FloatArray]:
         "plant": np.arange(start, stop, dtype=float),
         "chunk": np.full(n, float(i)),
     }
-    batches = {}
-    # Children of the chunk's seed, by spawn key: (i, 0) factors, (i, 1, c, j) noise.
-    factor_rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(i, 0)))
-    for j in JOINTS:
-        m = models[j]
-        f = perturbation_factors(spec, n, factor_rng)
-        coef = np.array([m.b, m.a1, m.a2, m.a3, m.a4]) * f
-        for c, name in enumerate(("b", "a1", "a2", "a3", "a4")):
-            out[f"{j}_f_{name}"] = f[:, c]
-        batches[j] = ZOHPlant(coef, spec.dt)
     cfg = _experiment(spec)
     actuator = ActuatorChain()
     sensor = SensorChain(
         counts_per_rev=spec.encoder_cpr or None, noise_std_rad=spec.noise_std_rad,
         delay_samples=spec.delay_samples,
     )  # fmt: skip
-    for ci, name in enumerate(spec.controllers):
-        ctrls, _, _ = joint_controllers(cfg, name)
+    # Children of the chunk's seed, by spawn key: (i, 0) factors, (i, 1, c, j) noise per
+    # controller and joint (coefficients) or (i, 1, c) per controller (physical: one leg).
+    factor_rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(i, 0)))
+    if spec.target == "physical":
+        f = perturbation_factors(spec, n, factor_rng, len(PHYSICAL))
+        for k, (part, name) in enumerate(PHYSICAL):
+            out[f"f_{part}_{name}"] = f[:, k]
+        legs = [LegModel(p) for p in perturbed_legs(spec, f)]
+        for ci, cname in enumerate(spec.controllers):
+            ctrls, _, _ = joint_controllers(cfg, cname)
+            rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(i, 1, ci)))
+            with np.errstate(over="ignore", invalid="ignore"):
+                both = leg_tracking_stats(
+                    legs, (ctrls[0], ctrls[1]), ref, dt=spec.dt, actuator=actuator,
+                    sensor=sensor, rng=rng,
+                )  # fmt: skip
+            for j in JOINTS:
+                _store(out, f"{cname}_{j}", both[j])
+        return out
+    batches = {}
+    for j in JOINTS:
+        m = models[j]
+        f = perturbation_factors(spec, n, factor_rng)
+        coef = np.array([m.b, m.a1, m.a2, m.a3, m.a4]) * f
+        for c, name in enumerate(COEFFICIENTS):
+            out[f"{j}_f_{name}"] = f[:, c]
+        batches[j] = ZOHPlant(coef, spec.dt)
+    for ci, cname in enumerate(spec.controllers):
+        ctrls, _, _ = joint_controllers(cfg, cname)
         for ji, j in enumerate(JOINTS):
             rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(i, 1, ci, ji)))
             with np.errstate(over="ignore", invalid="ignore"):
                 st = tracking_stats(
                     batches[j], ctrls[ji], ref[:, ji], actuator=actuator, sensor=sensor, rng=rng
                 )
-            for metric in METRICS:
-                out[f"{name}_{j}_{metric}"] = np.asarray(st[metric], dtype=float)
-            out[f"{name}_{j}_diverged"] = np.asarray(st["diverged"], dtype=float)
+            _store(out, f"{cname}_{j}", st)
     return out
+
+
+def _store(out: dict[str, FloatArray], prefix: str, st: TrackingStats) -> None:
+    for metric in METRICS:
+        out[f"{prefix}_{metric}"] = np.asarray(st[metric], dtype=float)
+    out[f"{prefix}_diverged"] = np.asarray(st["diverged"], dtype=float)
 
 
 def summarise(spec: CampaignSpec, table: dict[str, FloatArray]) -> dict[str, Any]:

@@ -254,8 +254,14 @@ def summary_markdown(result: CampaignResult) -> str:
     lines = [
         f"# Robustness campaign: {result.summary['n_plants']} perturbed {s.family} plants",
         "",
-        f"Each coefficient scaled within ±{s.perturb:g} ({s.distribution}); "
-        f"{s.duration_s:g} s of walking at {1 / s.dt:g} Hz; 8-bit PWM, ±12 V, "
+        (
+            f"Each transfer-function coefficient scaled within ±{s.perturb:g} ({s.distribution}), "
+            "each joint on its own (exact ZOH); "
+            if s.target == "coefficients"
+            else f"Every link and motor parameter of the virtual leg scaled within ±{s.perturb:g} "
+            f"({s.distribution}), hip and knee together through the nonlinear leg (RK4); "
+        )
+        + f"{s.duration_s:g} s of walking at {1 / s.dt:g} Hz; 8-bit PWM, ±12 V, "
         f"{s.encoder_cpr} counts/rev, {s.noise_std_rad:g} rad noise, {s.delay_samples} sample(s) "
         f"of delay; seed {s.seed}; {'robust' if s.robust else 'plain'} MIT rule.",
         "",

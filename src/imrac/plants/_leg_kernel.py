@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["leg_rhs", "leg_rk4"]
+__all__ = ["leg_rhs", "leg_rk4", "leg_rk4_one"]
 
 
 @njit(cache=True, fastmath=False)
@@ -81,41 +81,52 @@ def leg_rhs(
     return out
 
 
+@njit(cache=True, inline="always")
+def leg_rk4_one(
+    s0: float, s1: float, s2: float, s3: float, s4: float, s5: float,
+    u0: float, u1: float, t0: float, t1: float, c: FloatArray, locked: int, h: float, steps: int,
+) -> tuple[float, float, float, float, float, float]:  # fmt: skip
+    """Classical RK4 of one leg's state, ``steps`` steps of ``h`` with ``u``, ``tau`` held."""
+    half = 0.5 * h
+    for _ in range(steps):
+        k1 = _rhs_one(s0, s1, s2, s3, s4, s5, u0, u1, t0, t1, c, locked)
+        k2 = _rhs_one(
+            s0 + half * k1[0], s1 + half * k1[1], s2 + half * k1[2],
+            s3 + half * k1[3], s4 + half * k1[4], s5 + half * k1[5],
+            u0, u1, t0, t1, c, locked,
+        )  # fmt: skip
+        k3 = _rhs_one(
+            s0 + half * k2[0], s1 + half * k2[1], s2 + half * k2[2],
+            s3 + half * k2[3], s4 + half * k2[4], s5 + half * k2[5],
+            u0, u1, t0, t1, c, locked,
+        )  # fmt: skip
+        k4 = _rhs_one(
+            s0 + h * k3[0], s1 + h * k3[1], s2 + h * k3[2],
+            s3 + h * k3[3], s4 + h * k3[4], s5 + h * k3[5],
+            u0, u1, t0, t1, c, locked,
+        )  # fmt: skip
+        w = h / 6.0
+        s0 += w * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        s1 += w * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        s2 += w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        s3 += w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+        s4 += w * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+        s5 += w * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+    return s0, s1, s2, s3, s4, s5
+
+
 @njit(cache=True)
 def leg_rk4(
     x: FloatArray, u: FloatArray, tau: FloatArray, c: FloatArray, locked: int, h: float, steps: int
 ) -> FloatArray:
-    """Classical RK4, ``steps`` steps of ``h`` with ``u`` and ``tau`` held (zero-order hold)."""
+    """:func:`leg_rk4_one` for a batch: ``x`` (n, 6), ``u`` (n, 2), ``tau`` (n, 2)."""
     n = x.shape[0]
     out = np.empty((n, 6))
     for b in range(n):
-        s0, s1, s2, s3, s4, s5 = x[b, 0], x[b, 1], x[b, 2], x[b, 3], x[b, 4], x[b, 5]
-        u0, u1, t0, t1 = u[b, 0], u[b, 1], tau[b, 0], tau[b, 1]
-        half = 0.5 * h
-        for _ in range(steps):
-            k1 = _rhs_one(s0, s1, s2, s3, s4, s5, u0, u1, t0, t1, c, locked)
-            k2 = _rhs_one(
-                s0 + half * k1[0], s1 + half * k1[1], s2 + half * k1[2],
-                s3 + half * k1[3], s4 + half * k1[4], s5 + half * k1[5],
-                u0, u1, t0, t1, c, locked,
-            )  # fmt: skip
-            k3 = _rhs_one(
-                s0 + half * k2[0], s1 + half * k2[1], s2 + half * k2[2],
-                s3 + half * k2[3], s4 + half * k2[4], s5 + half * k2[5],
-                u0, u1, t0, t1, c, locked,
-            )  # fmt: skip
-            k4 = _rhs_one(
-                s0 + h * k3[0], s1 + h * k3[1], s2 + h * k3[2],
-                s3 + h * k3[3], s4 + h * k3[4], s5 + h * k3[5],
-                u0, u1, t0, t1, c, locked,
-            )  # fmt: skip
-            w = h / 6.0
-            s0 += w * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            s1 += w * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            s2 += w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            s3 += w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-            s4 += w * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-            s5 += w * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-        out[b, 0], out[b, 1], out[b, 2] = s0, s1, s2
-        out[b, 3], out[b, 4], out[b, 5] = s3, s4, s5
+        r = leg_rk4_one(
+            x[b, 0], x[b, 1], x[b, 2], x[b, 3], x[b, 4], x[b, 5],
+            u[b, 0], u[b, 1], tau[b, 0], tau[b, 1], c, locked, h, steps,
+        )  # fmt: skip
+        for k in range(6):
+            out[b, k] = r[k]
     return out

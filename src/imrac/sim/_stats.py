@@ -11,6 +11,7 @@ chunk's result depends only on its seed.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -19,66 +20,123 @@ from numpy.typing import NDArray
 
 from ..control._kernels import controller_step
 from ..plants._chain import ActuatorChain, SensorChain
+from ..plants._leg import LegModel
+from ..plants._leg_kernel import leg_rk4_one
 from ._compiled import actuate, quantise
 from ._sampled import DIVERGED_RAD, ZOHPlant
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["TrackingStats", "tracking_stats"]
+__all__ = ["TrackingStats", "leg_tracking_stats", "tracking_stats"]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _track(
+    th: float, r: float, me: float, sae: float, sse: float, limit: float
+) -> tuple[bool, float, float, float]:
+    """The running sums ``max |e|``, ``sum |e|``, ``sum e^2`` after one period at true angle
+    ``th``; False (sums unchanged) once the joint has diverged.  Scalars only: an array
+    argument would cost reference counting in the hot loop."""
+    if not np.isfinite(th) or abs(th) > limit:
+        return False, me, sae, sse
+    e = r - th
+    ae = abs(e)
+    return True, max(me, ae), sae + ae, sse + e * e
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _delayed(buf: FloatArray, j: int, delay: int, th: float) -> float:
+    """Push ``th`` into joint ``j``'s delay line ``buf[:, j]``; the angle ``delay`` periods old."""
+    if delay == 0:
+        return th
+    seen = float(buf[0, j])
+    for d in range(delay - 1):
+        buf[d, j] = buf[d + 1, j]
+    buf[delay - 1, j] = th
+    return seen
 
 
 @njit(cache=True, error_model="numpy")
 def _stats_loop(
     Ad: FloatArray, Bu: FloatArray, codes: NDArray[np.int64], P: FloatArray, S: FloatArray,
     ref: FloatArray, noise_std: float, rng: np.random.Generator, v_max: float, pwm_full: float,
-    q: float,
-    delay: int, limit: float,
-) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:  # fmt: skip
+    q: float, delay: int, limit: float,
+) -> tuple[FloatArray, NDArray[np.bool_]]:  # fmt: skip
     B = Ad.shape[0]
     K = ref.shape[0]
-    me = np.zeros(B)
-    sae = np.zeros(B)
-    sse = np.zeros(B)
+    st = np.zeros((B, 3))
     diverged = np.zeros(B, dtype=np.bool_)
-    x = np.zeros(3)
-    new = np.zeros(3)
-    buf = np.zeros(max(delay, 1))
+    buf = np.zeros((max(delay, 1), 1))
     for b in range(B):
-        x[:] = 0.0
         buf[:] = 0.0
-        Pb = P[b]
+        Pb = P[b]  # one view per plant: a slice per period costs atomic reference counting
         Sb = S[b]
         code = codes[b]
+        a00, a01, a02 = Ad[b, 0, 0], Ad[b, 0, 1], Ad[b, 0, 2]
+        a10, a11, a12 = Ad[b, 1, 0], Ad[b, 1, 1], Ad[b, 1, 2]
+        a20, a21, a22 = Ad[b, 2, 0], Ad[b, 2, 1], Ad[b, 2, 2]
+        b0, b1, b2 = Bu[b, 0], Bu[b, 1], Bu[b, 2]
+        x0 = x1 = x2 = 0.0
+        me = sae = sse = 0.0
         for k in range(K):
-            th = x[0]
-            e = ref[k] - th
-            if not np.isfinite(th) or abs(th) > limit:
+            ok, me, sae, sse = _track(x0, ref[k], me, sae, sse, limit)
+            if not ok:
                 diverged[b] = True
                 break
-            ae = abs(e)
-            if ae > me[b]:
-                me[b] = ae
-            sae[b] += ae
-            sse[b] += e * e
-            seen = th
-            if delay > 0:
-                seen = buf[0]
-                for d in range(delay - 1):
-                    buf[d] = buf[d + 1]
-                buf[delay - 1] = th
-            y = quantise(seen, q)
+            y = quantise(_delayed(buf, 0, delay, x0), q)
             if noise_std > 0.0:
                 y += rng.normal(0.0, noise_std)
-            u = controller_step(code, Pb, Sb, ref[k], y)
-            vv = actuate(u, v_max, pwm_full)
-            for a in range(3):
-                acc = Bu[b, a] * vv
-                for c in range(3):
-                    acc += Ad[b, a, c] * x[c]
-                new[a] = acc
-            for a in range(3):
-                x[a] = new[a]
-    return me, sae / K, np.sqrt(sse / K), diverged
+            vv = actuate(controller_step(code, Pb, Sb, ref[k], y), v_max, pwm_full)
+            x0, x1, x2 = (
+                a00 * x0 + a01 * x1 + a02 * x2 + b0 * vv,
+                a10 * x0 + a11 * x1 + a12 * x2 + b1 * vv,
+                a20 * x0 + a21 * x1 + a22 * x2 + b2 * vv,
+            )
+        st[b, 0], st[b, 1], st[b, 2] = me, sae, sse
+    return st, diverged
+
+
+@njit(cache=True, error_model="numpy")
+def _leg_stats_loop(
+    consts: FloatArray, steps: NDArray[np.int64], dt: float, codes: NDArray[np.int64],
+    P0: FloatArray, S0: FloatArray, P1: FloatArray, S1: FloatArray, ref: FloatArray,
+    noise_std: float, rng: np.random.Generator, v_max: float, pwm_full: float, q: float,
+    delay: int, limit: float,
+) -> tuple[FloatArray, NDArray[np.bool_]]:  # fmt: skip
+    # Legs b = 0..B-1, each its own constants consts[b] and RK4 sub-steps steps[b]; the hip
+    # (joint 0) and knee (joint 1) controllers in P0/S0 and P1/S1; ref (K, 2).
+    B = consts.shape[0]
+    K = ref.shape[0]
+    st = np.zeros((B, 2, 3))
+    diverged = np.zeros(B, dtype=np.bool_)
+    buf = np.zeros((max(delay, 1), 2))
+    for b in range(B):
+        buf[:] = 0.0
+        c = consts[b]
+        p0, s0, p1, s1 = P0[b], S0[b], P1[b], S1[b]
+        h = dt / steps[b]
+        x0 = x1 = x2 = x3 = x4 = x5 = 0.0
+        m0 = a0 = e0 = m1 = a1 = e1 = 0.0
+        for k in range(K):
+            ok0, m0, a0, e0 = _track(x0, ref[k, 0], m0, a0, e0, limit)
+            ok1, m1, a1, e1 = _track(x1, ref[k, 1], m1, a1, e1, limit)
+            if not (ok0 and ok1):
+                diverged[b] = True
+                break
+            y0 = quantise(_delayed(buf, 0, delay, x0), q)
+            if noise_std > 0.0:
+                y0 += rng.normal(0.0, noise_std)
+            y1 = quantise(_delayed(buf, 1, delay, x1), q)
+            if noise_std > 0.0:
+                y1 += rng.normal(0.0, noise_std)
+            v0 = actuate(controller_step(codes[0], p0, s0, ref[k, 0], y0), v_max, pwm_full)
+            v1 = actuate(controller_step(codes[1], p1, s1, ref[k, 1], y1), v_max, pwm_full)
+            x0, x1, x2, x3, x4, x5 = leg_rk4_one(
+                x0, x1, x2, x3, x4, x5, v0, v1, 0.0, 0.0, c, 0, h, steps[b]
+            )
+        st[b, 0, 0], st[b, 0, 1], st[b, 0, 2] = m0, a0, e0
+        st[b, 1, 0], st[b, 1, 1], st[b, 1, 2] = m1, a1, e1
+    return st, diverged
 
 
 class TrackingStats(dict[str, Any]):
@@ -130,16 +188,99 @@ def tracking_stats(
     code, P = controller.kernel_specs(B)
     S = controller.pack_state(controller.initial_state((B,)))
     ref = np.ascontiguousarray(np.asarray(reference_rad, dtype=float).reshape(-1))
-    v_max = np.inf if actuator.v_max is None else float(actuator.v_max)
-    pwm_full = 0.0 if actuator.pwm_bits is None else float((1 << actuator.pwm_bits) - 1)
-    q = 0.0 if sensor.counts_per_rev is None else 2.0 * np.pi / sensor.counts_per_rev
-    me, ae, rms, div = _stats_loop(
+    sums, div = _stats_loop(
         np.ascontiguousarray(plants.Ad), np.ascontiguousarray(plants.Bu),
         np.full(B, code, dtype=np.int64), np.ascontiguousarray(P, dtype=np.float64),
         np.ascontiguousarray(S, dtype=np.float64), ref, float(sensor.noise_std_rad),
-        rng, v_max, pwm_full, q, int(sensor.delay_samples),
-        float(diverged_rad),
+        rng, *_chain_args(actuator, sensor), float(diverged_rad),
     )  # fmt: skip
+    return _finish(sums, div, ref.shape[0])
+
+
+def _chain_args(actuator: ActuatorChain, sensor: SensorChain) -> tuple[float, float, float, int]:
+    v_max = np.inf if actuator.v_max is None else float(actuator.v_max)
+    pwm_full = 0.0 if actuator.pwm_bits is None else float((1 << actuator.pwm_bits) - 1)
+    q = 0.0 if sensor.counts_per_rev is None else 2.0 * np.pi / sensor.counts_per_rev
+    return v_max, pwm_full, q, int(sensor.delay_samples)
+
+
+def _finish(sums: FloatArray, div: NDArray[np.bool_], K: int) -> TrackingStats:
+    me, ae, rms = sums[..., 0].copy(), sums[..., 1] / K, np.sqrt(sums[..., 2] / K)
     for a in (me, ae, rms):
         a[div] = np.nan
     return TrackingStats(me=me, ae=ae, rms=rms, diverged=div)
+
+
+def leg_tracking_stats(
+    legs: Sequence[LegModel],
+    controllers: tuple[Any, Any],
+    reference_rad: FloatArray,
+    *,
+    dt: float,
+    actuator: ActuatorChain,
+    sensor: SensorChain,
+    rng: np.random.Generator,
+    diverged_rad: float = DIVERGED_RAD,
+) -> dict[str, TrackingStats]:
+    """Track a (hip, knee) reference on every leg of a list of nonlinear leg models.
+
+    The counterpart of :func:`tracking_stats` for the coupled two-link leg
+    (:class:`~imrac.plants.LegModel`, RK4 with each leg's default sub-steps for ``dt``): both
+    joints move together, each leg from rest at zero angles, no external torque.
+
+    Parameters
+    ----------
+    legs : sequence of LegModel
+        One model per plant (e.g. perturbed physical parameters), none locked.
+    controllers : (hip controller, knee controller)
+        With compiled kernels; shared by every leg.
+    reference_rad : ndarray (K, 2)
+        Desired hip and knee angles per period.
+    dt : float
+        Control period, s.
+    actuator, sensor : ActuatorChain, SensorChain
+    rng : numpy.random.Generator
+        Seeds the measurement noise (drawn per leg, period, then joint).
+
+    Returns
+    -------
+    dict
+        ``{"hip": TrackingStats, "knee": TrackingStats}``, arrays of shape (n_legs,); a leg
+        counts as diverged on both joints when either leaves ``diverged_rad``.
+
+    Examples
+    --------
+    >>> from imrac.control import PD
+    >>> from imrac.plants import virtual_leg
+    >>> leg = LegModel(virtual_leg("amiri2023:hip", "amiri2023:knee"))
+    >>> s = leg_tracking_stats([leg], (PD(1.0, 0.05), PD(0.2, 0.05)), np.full((500, 2), 0.05),
+    ...                        dt=1e-3, actuator=ActuatorChain(), sensor=SensorChain(),
+    ...                        rng=np.random.default_rng(0))
+    >>> s["hip"]["rms"].shape, bool(s["knee"]["diverged"][0])
+    ((1,), False)
+    """
+    n = len(legs)
+    ref = np.ascontiguousarray(np.asarray(reference_rad, dtype=float))
+    if ref.ndim != 2 or ref.shape[1] != 2:
+        raise ValueError(f"reference_rad must have shape (K, 2), got {ref.shape}")
+    if n == 0:
+        raise ValueError("no leg given")
+    for leg in legs:
+        if not isinstance(leg, LegModel) or leg.locked != "none":
+            raise ValueError("legs must be LegModel instances with no joint locked")
+    rows = []
+    for ctrl in controllers:
+        if not (hasattr(ctrl, "kernel_specs") and hasattr(ctrl, "pack_state")):
+            raise ValueError("leg_tracking_stats needs controllers with compiled kernels")
+        code, P = ctrl.kernel_specs(n)
+        S = ctrl.pack_state(ctrl.initial_state((n,)))
+        rows.append((code, np.ascontiguousarray(P, dtype=np.float64),
+                     np.ascontiguousarray(S, dtype=np.float64)))  # fmt: skip
+    consts = np.ascontiguousarray(np.stack([leg._consts for leg in legs]))
+    steps = np.array([leg.default_substeps(dt) for leg in legs], dtype=np.int64)
+    sums, div = _leg_stats_loop(
+        consts, steps, float(dt), np.array([rows[0][0], rows[1][0]], dtype=np.int64),
+        rows[0][1], rows[0][2], rows[1][1], rows[1][2], ref, float(sensor.noise_std_rad), rng,
+        *_chain_args(actuator, sensor), float(diverged_rad),
+    )  # fmt: skip
+    return {j: _finish(sums[:, i], div, ref.shape[0]) for i, j in enumerate(("hip", "knee"))}

@@ -76,6 +76,7 @@ class CampaignIn(BaseModel):
     n_plants: int = Field(default=100, ge=1, le=2000)
     perturb: float = Field(default=0.2, ge=0.0, lt=1.0)
     duration_s: float = Field(default=10.0, gt=0, le=78.0)
+    target: str = Field(default="coefficients", pattern="^(coefficients|physical)$")
     seed: int = Field(default=0, ge=0)
 
 
@@ -397,7 +398,7 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
         from ..campaign import CampaignSpec, run_campaign
 
         spec = CampaignSpec(family=body.family, n_plants=body.n_plants, perturb=body.perturb,
-                            duration_s=body.duration_s, seed=body.seed,
+                            duration_s=body.duration_s, seed=body.seed, target=body.target,
                             chunk=max(10, body.n_plants // 10))  # fmt: skip
 
         def run(job: dict[str, Any]) -> dict[str, Any]:
