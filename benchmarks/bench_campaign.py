@@ -4,8 +4,9 @@ Runs the same campaign on the local process pool and on a 2-worker Dask local cl
 side, and checks that both give identical per-plant results.  Target: ≤ 5 minutes each on the
 2-core development machine.
 
-    .venv/bin/python benchmarks/bench_campaign.py            # the full size (~10 min in all)
+    .venv/bin/python benchmarks/bench_campaign.py            # the full size (~4 min in all)
     .venv/bin/python benchmarks/bench_campaign.py --n-plants 1000 --duration 10   # quick look
+    .venv/bin/python benchmarks/bench_campaign.py --target physical --n-plants 1000
 """
 
 from __future__ import annotations
@@ -26,12 +27,16 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=78.0)
     p.add_argument("--chunk", type=int, default=500)
     p.add_argument("--executors", default="local,dask-local")
+    p.add_argument("--target", choices=["coefficients", "physical"], default="coefficients")
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
     spec = CampaignSpec(n_plants=args.n_plants, duration_s=args.duration, chunk=args.chunk,
-                        seed=0)  # fmt: skip
-    sims = spec.n_plants * len(spec.controllers) * 2  # hip and knee are simulated separately
+                        seed=0, target=args.target)  # fmt: skip
+    # Joint simulations: coefficients run hip and knee separately; physical runs them together
+    # on one leg (counted as two joints, so the rates compare per joint).
+    sims = spec.n_plants * len(spec.controllers) * 2
     periods = sims * round(spec.duration_s / spec.dt)
+    print(f"perturbation target: {spec.target}")
     print(f"{spec.n_plants} plants × {len(spec.controllers)} controllers × {spec.duration_s:g} s "
           f"at {1 / spec.dt:g} Hz = {sims:,} joint simulations, {periods:,} periods; "
           f"{os.cpu_count()} CPUs; load {os.getloadavg()[0]:.2f}")  # fmt: skip
@@ -44,7 +49,12 @@ def main() -> None:
         rows[ex] = {"wall_s": wall, "plant_sims_per_s": sims / wall,
                     "periods_per_s": periods / wall, "failed": len(r.failed)}  # fmt: skip
         tables[ex] = r.table
-        verdict = "met" if wall <= 300 else f"NOT met ({wall / 300:.2f}x)"
+        full = (spec.n_plants, spec.duration_s, spec.target) == (10_000, 78.0, "coefficients")
+        verdict = (
+            ("met" if wall <= 300 else f"NOT met ({wall / 300:.2f}x)")
+            if full
+            else ("n/a (the target is for 10,000 plants × 78 s, coefficients)")
+        )
         print(f"{ex:<11} wall {wall:7.1f} s  {sims / wall:8.1f} joint-sims/s  "
               f"{periods / wall / 1e6:6.2f} M periods/s  target ≤ 300 s: {verdict}")  # fmt: skip
     names = list(tables)
