@@ -87,7 +87,7 @@ def test_walk_over_the_pty_end_to_end(device: Proc, tmp_path: Path) -> None:
         "--device", f"serial:{device.first_line}", "--controller", "imrac-zn", "--duration", "3",
         "--record", str(db),
     )  # fmt: skip
-    assert rc == 0, err
+    assert rc == 0, (err, out.get("final_state"), out.get("faults"))
     assert out["final_state"] == "completed" and out["samples"] == 3000
     for key in ("p50", "p99", "max"):
         assert out["period_error_us"][key] >= 0
@@ -223,7 +223,7 @@ def test_relay_end_to_end_and_zeroes_on_pc_link_drop(device: Proc) -> None:
         host, port = relay.first_line.rsplit(":", 1)
         rc, out, err = run("--device", f"tcp://{host}:{port}", "--controller", "imrac-zn",
                            "--duration", "2")  # fmt: skip
-        assert rc == 0, err
+        assert rc == 0, (err, out.get("final_state"), out.get("faults"))
         assert out["final_state"] == "completed" and out["samples"] == 2000
         # A PC that commands a motor and then vanishes (connection closed).
         for how in ("close", "silence"):

@@ -314,6 +314,10 @@ def run_realtime(
     # addressed: a first period spent in the JIT would look like a dead link to the relay.
     warm = controller.initial_state((NUM_MOTORS,))
     controller.step(warm, ref[0], np.zeros(NUM_MOTORS))
+    # The full collection before the run (see gc.freeze below) also comes before the device is
+    # addressed: on a loaded machine it took more than the relay's 100 ms of allowed silence
+    # between the start-up poll and the first command, and the relay dropped the link.
+    gc.collect()
     # Start-up: poll until the device answers, motors off.
     t_start = clock.now()
     latest: Measurement | None = None
@@ -346,7 +350,6 @@ def run_realtime(
         # A generation-2 collection stalls a period for a millisecond or more: freeze what exists,
         # collect nothing during the run, catch up afterwards.
         gc_was_on = gc.isenabled()
-        gc.collect()
         gc.freeze()
         gc.disable()
         t0 = clock.now()
