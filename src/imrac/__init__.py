@@ -10,9 +10,9 @@ from ._jitcache import purge_stale_caches
 # Before any kernel module is imported: numba's cache does not see cross-module changes.
 purge_stale_caches()
 
-from .control import PD  # noqa: E402, PID, make_controller
-from .plants import PRESETS  # noqa: E402, JointModel, PlantBatch, as_joint_model, get_preset
-from .sim import simulate_loop  # noqa: E402, step_costs, step_response
+from .control import PD, PID, make_controller  # noqa: E402
+from .plants import PRESETS, JointModel, PlantBatch, as_joint_model, get_preset  # noqa: E402
+from .sim import simulate_loop, step_costs, step_response  # noqa: E402
 
 __version__ = "0.1.0"
 
