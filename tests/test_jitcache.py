@@ -85,3 +85,39 @@ def test_purge_only_when_the_numba_sources_change(tmp_path: Path) -> None:
     (pkg / "kernel.py").write_text(KERNEL.format(v=3))
     assert purge_stale_caches(pkg) is True
     assert not fake.exists()
+
+
+def test_each_cache_location_keeps_its_own_stamp(tmp_path: Path) -> None:
+    # Caches under NUMBA_CACHE_DIR=Y, an edit, a run with the in-tree cache (which purges and
+    # stamps the tree), then Y again: Y's loops are still stale and must be purged too.
+    pkg = _package(tmp_path, purge=True)
+    y = {"NUMBA_CACHE_DIR": str(tmp_path / "y")}
+    in_tree = {"NUMBA_CACHE_DIR": ""}
+    assert _run(tmp_path, y) == 1
+    (pkg / "kernel.py").write_text(KERNEL.format(v=2))
+    assert _run(tmp_path, in_tree) == 2
+    assert _run(tmp_path, y) == 2
+
+
+def test_a_location_that_cannot_be_stamped_is_not_purged(tmp_path: Path) -> None:
+    pkg = _package(tmp_path, purge=False)
+    cache = pkg / "__pycache__"
+    cache.mkdir()
+    fake = cache / "loop.loop-7.py312.nbi"
+    fake.write_bytes(b"x")
+    # The stamp's temporary name taken by a directory: writing the stamp fails.
+    (cache / f"{STAMP_NAME}.{os.getpid()}.tmp").mkdir()
+    assert purge_stale_caches(pkg) is False
+    assert fake.exists()
+
+
+def test_a_corrupt_stamp_is_replaced(tmp_path: Path) -> None:
+    pkg = _package(tmp_path, purge=False)
+    cache = pkg / "__pycache__"
+    cache.mkdir()
+    (cache / STAMP_NAME).write_bytes(b"\xff\xfe not a digest")
+    fake = cache / "loop.loop-7.py312.nbc"
+    fake.write_bytes(b"x")
+    assert purge_stale_caches(pkg) is True
+    assert not fake.exists()
+    assert purge_stale_caches(pkg) is False

@@ -5,14 +5,19 @@ only.  Our loops (``sim/_compiled.py``, ``sim/_stats.py``) compile the controlle
 (``control/_kernels.py``) into their machine code, so editing or upgrading the kernels without
 touching the loops' files left the old kernels running from the cache — silently wrong
 results, seen once as an order-dependent test failure.  On import, :func:`purge_stale_caches`
-hashes every module of the package that uses numba; when the digest differs from the one
-recorded beside the cache, it deletes the package's cache files (``*.nbi``/``*.nbc``) so numba
-compiles afresh.  The cost is one read of those sources per process (a few ms).
+hashes every module of the package that uses numba and compares the digest with a stamp kept
+*per cache location*; where it differs, that location's imrac cache files (``*.nbi``/``*.nbc``)
+are deleted so numba compiles afresh, and the stamp is renewed.  The cost is one read of those
+sources per process (a few ms).
 
-Covered: caches in the source tree's ``__pycache__`` (numba's default, development checkouts
-and writable installs) and under ``NUMBA_CACHE_DIR`` when set.  A read-only install makes
-numba use its per-user cache directory, which this does not clean (reinstall with
-``NUMBA_CACHE_DIR`` set, or clear ``~/.cache/numba``).
+Locations, as numba chooses them: the source tree's ``__pycache__`` directories (the default:
+development checkouts, writable installs), ``NUMBA_CACHE_DIR`` when set, and numba's per-user
+cache directory (used for read-only installs).  A location whose stamp cannot be written is left
+alone rather than purged on every import.
+
+Known limit: a process that imported the *old* kernels before an edit (a long-running server)
+and compiles a new signature afterwards still writes old code into the cache under the new
+stamp; restart such processes after editing a kernel.
 """
 
 from __future__ import annotations
@@ -36,51 +41,82 @@ def _sources_digest(root: Path) -> str:
     return h.hexdigest()
 
 
-def _cache_dirs(root: Path) -> list[Path]:
-    dirs = [p for p in root.rglob("__pycache__") if p.is_dir()]
+def _locations(root: Path) -> list[tuple[Path, list[Path], bool]]:
+    """``(stamp file, cache directories, create)`` for every place numba may keep imrac's
+    caches; ``create``: make the stamp's directory if missing (not numba's per-user one)."""
+    source_dirs = sorted({p.parent for p in root.rglob("*.py")})
+    out = [(root / "__pycache__" / STAMP_NAME, [d / "__pycache__" for d in source_dirs], True)]
     try:
         from numba.core import config
         from numba.core.caching import UserProvidedCacheLocator
-    except ImportError:  # pragma: no cover - numba is a dependency
-        return dirs
-    cache_dir = str(getattr(config, "CACHE_DIR", "") or "")
-    if cache_dir:
-        for sub in {p.parent for p in root.rglob("*.py")}:
+        from numba.misc.appdirs import AppDirs
+    except ImportError:  # pragma: no cover - numba is a dependency; its internals may move
+        return out
+    tag = hashlib.sha1(str(root).encode()).hexdigest()[:16]
+    bases = [(str(getattr(config, "CACHE_DIR", "") or ""), True)]
+    user_dir = AppDirs(appname="numba", appauthor=False).user_cache_dir  # type: ignore[no-untyped-call]
+    bases.append((str(user_dir), False))
+    for base, create in bases:
+        if not base:
+            continue
+        dirs = []
+        for d in source_dirs:
             # numba's own naming of a source directory's cache (a hash of the path).
             name = UserProvidedCacheLocator.get_suitable_cache_subpath(  # type: ignore[no-untyped-call]
-                str(sub / "x.py")
+                str(d / "x.py")
             )
-            dirs.append(Path(cache_dir) / str(name))
-    return dirs
+            dirs.append(Path(base) / str(name))
+        out.append((Path(base) / f"{STAMP_NAME}.{tag}", dirs, create))
+    return out
+
+
+def _read_stamp(stamp: Path) -> str | None:
+    try:
+        return stamp.read_text(encoding="ascii").strip()
+    except (OSError, UnicodeError):  # missing or corrupt: as good as stale
+        return None
+
+
+def _cache_files(dirs: list[Path]) -> list[Path]:
+    return [f for d in dirs if d.is_dir() for f in (*d.glob("*.nbi"), *d.glob("*.nbc"))]
 
 
 def purge_stale_caches(root: Path | None = None) -> bool:
-    """Delete the numba cache files under ``root`` if its numba sources changed since.
+    """Delete imrac's numba cache files wherever they are older than the numba sources.
 
     Parameters
     ----------
     root : Path, optional
-        Package directory (default: the installed ``imrac`` package).
+        Package directory (default: the installed ``imrac`` package, by the same absolute
+        path numba uses — symlinks are not resolved).
 
     Returns
     -------
     bool
-        True if the caches were purged (sources new or changed), False if they were current or
-        the directory cannot be written.
+        True if any location was purged.
     """
-    root = Path(__file__).resolve().parent if root is None else root
-    stamp = root / "__pycache__" / STAMP_NAME
+    root = Path(os.path.abspath(__file__)).parent if root is None else Path(os.path.abspath(root))
     try:
         digest = _sources_digest(root)
-        if stamp.is_file() and stamp.read_text().strip() == digest:
-            return False
-        for d in _cache_dirs(root):
-            for f in list(d.glob("*.nbi")) + list(d.glob("*.nbc")):
-                f.unlink(missing_ok=True)
-        stamp.parent.mkdir(exist_ok=True)
-        tmp = stamp.with_name(f"{STAMP_NAME}.{os.getpid()}.tmp")
-        tmp.write_text(digest + "\n")
-        os.replace(tmp, stamp)  # atomic: a concurrent process reads the old or the new stamp
     except OSError:
         return False
-    return True
+    purged = False
+    for stamp, dirs, create in _locations(root):
+        try:
+            if _read_stamp(stamp) == digest:
+                continue
+            files = _cache_files(dirs)
+            if not files and not (create or stamp.parent.is_dir()):
+                continue  # nothing cached there, and not our place to create
+            stamp.parent.mkdir(parents=True, exist_ok=True)
+            # The stamp is written first (to a temporary name): a location we cannot stamp is
+            # not purged, or it would be purged again by every import.
+            tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
+            tmp.write_text(digest + "\n", encoding="ascii")
+            for f in files:
+                f.unlink(missing_ok=True)
+            os.replace(tmp, stamp)  # atomic: a concurrent process sees the old or the new one
+            purged = purged or bool(files)
+        except OSError:
+            continue
+    return purged
