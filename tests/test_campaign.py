@@ -12,7 +12,7 @@ import pytest
 from imrac.campaign import CampaignError, CampaignSpec, run_campaign, run_chunk
 from imrac.campaign._core import perturbation_factors
 from imrac.cli import main
-from imrac.control import PerJoint
+from imrac.control import PD, PerJoint
 from imrac.experiments import GaitExperiment, joint_controllers
 from imrac.plants import PRESETS, ActuatorChain, JointModel, LegModel, SensorChain, virtual_leg
 from imrac.plants._physical import default_links
@@ -83,7 +83,9 @@ def test_physical_chunk_statistics_equal_the_recorded_loop() -> None:
                         target="physical", controllers=("mrac", "imrac-zn"))  # fmt: skip
     out = run_chunk(spec, 0)
     factor_cols = sorted(k for k in out if k.startswith("f_"))
-    assert len(factor_cols) == 2 * 4 + 2 * 7  # every link and motor field
+    # Every link and motor field that enters the dynamics: not the shank's length, not the
+    # back-EMF constants (0 in the virtual leg).
+    assert len(factor_cols) == 4 + 3 + 2 * 6
     f = np.column_stack([out[k] for k in factor_cols])
     assert 0.8 <= f.min() and f.max() <= 1.2 and np.ptp(f) > 0.1
     nominal = virtual_leg("amiri2023:hip", "amiri2023:knee")
@@ -95,7 +97,13 @@ def test_physical_chunk_statistics_equal_the_recorded_loop() -> None:
             obj = getattr(nominal, part)
             scaled = {}
             for fld in obj.__dataclass_fields__:
-                scaled[fld] = getattr(obj, fld) * out[f"f_{part}_{fld}"][i]
+                key = f"f_{part}_{fld}"
+                if key not in out:
+                    assert (part, fld) == ("shank", "length_m") or fld == "back_emf_v_s_per_rad"
+                    assert part == "shank" or getattr(obj, fld) == 0.0
+                    scaled[fld] = getattr(obj, fld)
+                    continue
+                scaled[fld] = getattr(obj, fld) * out[key][i]
             parts[part] = type(obj)(**scaled)
         leg = LegModel(type(nominal)(g=nominal.g, **parts))
         for c in spec.controllers:
@@ -116,6 +124,26 @@ def test_physical_campaign_same_on_local_and_dask() -> None:
     assert a.table.keys() == b.table.keys()
     for k in a.table:
         np.testing.assert_array_equal(a.table[k], b.table[k], err_msg=k)
+
+
+def test_a_diverging_leg_is_flagged_on_both_joints() -> None:
+    # Hips driven towards 20 rad: the nominal leg passes the 10 rad divergence bound, and its
+    # knee's statistics are NaN too (the leg is one plant); a leg whose hip motor is too weak
+    # to lift the thigh over the top (14 N m at 12 V against ~36 N m of gravity) stays bounded.
+    p = virtual_leg("amiri2023:hip", "amiri2023:knee")
+    weak_motor = replace(
+        p.hip_motor, torque_constant_nm_per_a=0.005 * p.hip_motor.torque_constant_nm_per_a
+    )
+    legs = [LegModel(p), LegModel(replace(p, hip_motor=weak_motor))]
+    far = np.zeros((4000, 2))
+    far[:, 0] = 20.0
+    s = leg_tracking_stats(legs, (PD(50.0, 0.0), PD(1.0, 0.05)), far, dt=1e-3,
+                           actuator=ActuatorChain(), sensor=SensorChain(),
+                           rng=np.random.default_rng(0))  # fmt: skip
+    assert list(s["hip"]["diverged"]) == [True, False]
+    assert list(s["knee"]["diverged"]) == [True, False]
+    assert np.isnan(s["hip"]["rms"][0]) and np.isnan(s["knee"]["me"][0])
+    assert np.isfinite(s["knee"]["rms"][1]) and 10.0 < s["hip"]["me"][1] <= 20.0
 
 
 @pytest.mark.parametrize("dist", ["loguniform", "normal"])

@@ -41,15 +41,18 @@ __all__ = [
 DISTRIBUTIONS: tuple[str, ...] = ("loguniform", "normal")
 TARGETS: tuple[str, ...] = ("coefficients", "physical")
 COEFFICIENTS: tuple[str, ...] = ("b", "a1", "a2", "a3", "a4")
-# The physical parameters perturbed in ``target="physical"`` (every field of the links and
-# motors of :class:`~imrac.plants.LegParams`; gravity is not a property of the plant).
+# The physical parameters perturbed in ``target="physical"``: every field of the links and
+# motors of :class:`~imrac.plants.LegParams` that enters the dynamics — not the shank's length
+# (only its centre of mass and inertia do), not the back-EMF constants (0 in the virtual leg,
+# the papers' form, so a factor would change nothing), not gravity (not a plant property).
 LINK_FIELDS: tuple[str, ...] = ("mass_kg", "length_m", "com_m", "inertia_kgm2")
 MOTOR_FIELDS: tuple[str, ...] = (
-    "resistance_ohm", "inductance_h", "torque_constant_nm_per_a", "back_emf_v_s_per_rad",
-    "gear_ratio", "rotor_inertia_kgm2", "viscous_friction_nms_per_rad",
+    "resistance_ohm", "inductance_h", "torque_constant_nm_per_a", "gear_ratio",
+    "rotor_inertia_kgm2", "viscous_friction_nms_per_rad",
 )  # fmt: skip
 PHYSICAL: tuple[tuple[str, str], ...] = tuple(
-    [(part, f) for part in ("thigh", "shank") for f in LINK_FIELDS]
+    [("thigh", f) for f in LINK_FIELDS]
+    + [("shank", f) for f in LINK_FIELDS if f != "length_m"]
     + [(part, f) for part in ("hip_motor", "knee_motor") for f in MOTOR_FIELDS]
 )
 METRICS: tuple[str, ...] = ("me", "ae", "rms")

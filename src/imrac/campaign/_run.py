@@ -202,7 +202,11 @@ def run_campaign(
                     f"{out} holds a campaign already: use --resume or another --out"
                 )
             if old != settings:
-                raise CampaignError(f"--resume: {out} holds a campaign with other settings")
+                diff = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
+                raise CampaignError(
+                    f"--resume: {out} holds a campaign with other settings ({', '.join(diff)}"
+                    " differ; a manifest from an older imrac may lack newer settings)"
+                )
         else:
             manifest.write_text(json.dumps(settings, indent=2) + "\n")
         if resume:

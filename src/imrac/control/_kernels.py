@@ -16,7 +16,7 @@ MIT 2019 (code 2): ``P = [dt, tf, umax, n_m, rate_p, rate_i, rate_d, <options>, 
 C_m, Ad_s, Bd_s]`` (the sensitivity filter has 4 states),
 ``S = [Kp, Ki, Kd, integral, prev_error, derivative, theta_m, x_m..., x_s(4)]``.
 
-``<options>`` (``3 + 4 * n_gains + 4`` values): ``[normalised, nu, leakage, dead_zone, freeze,
+``<options>`` (``7 + 3 * n_gains`` values): ``[normalised, nu, leakage, dead_zone, freeze,
 has_lower, has_upper, lower(n_gains), upper(n_gains), g0(n_gains)]`` — see
 :class:`imrac.adaptive.AdaptiveOptions`.
 """
