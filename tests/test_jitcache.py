@@ -43,6 +43,16 @@ def _package(tmp_path: Path, purge: bool) -> Path:
     return pkg
 
 
+def _cached_package(tmp_path: Path, ext: str) -> tuple[Path, Path, Path]:
+    """The package with a (fake) numba cache file in its ``__pycache__``."""
+    pkg = _package(tmp_path, purge=False)
+    cache = pkg / "__pycache__"
+    cache.mkdir()
+    fake = cache / f"loop.loop-7.py312.{ext}"
+    fake.write_bytes(b"x")
+    return pkg, cache, fake
+
+
 def _run(tmp_path: Path, env: dict[str, str]) -> int:
     out = subprocess.run(
         [sys.executable, "-c", "from pkg.loop import loop; print(loop())"],
@@ -69,11 +79,7 @@ def test_edit_of_a_kernel_reaches_the_cached_caller(
 
 
 def test_purge_only_when_the_numba_sources_change(tmp_path: Path) -> None:
-    pkg = _package(tmp_path, purge=False)
-    cache = pkg / "__pycache__"
-    cache.mkdir()
-    fake = cache / "loop.loop-7.py312.nbi"
-    fake.write_bytes(b"x")
+    pkg, cache, fake = _cached_package(tmp_path, "nbi")
     assert purge_stale_caches(pkg) is True
     assert not fake.exists()
     assert (cache / STAMP_NAME).is_file()
@@ -100,11 +106,7 @@ def test_each_cache_location_keeps_its_own_stamp(tmp_path: Path) -> None:
 
 
 def test_a_location_that_cannot_be_stamped_is_not_purged(tmp_path: Path) -> None:
-    pkg = _package(tmp_path, purge=False)
-    cache = pkg / "__pycache__"
-    cache.mkdir()
-    fake = cache / "loop.loop-7.py312.nbi"
-    fake.write_bytes(b"x")
+    pkg, cache, fake = _cached_package(tmp_path, "nbi")
     # The stamp's temporary name taken by a directory: writing the stamp fails.
     (cache / f"{STAMP_NAME}.{os.getpid()}.tmp").mkdir()
     assert purge_stale_caches(pkg) is False
@@ -112,12 +114,8 @@ def test_a_location_that_cannot_be_stamped_is_not_purged(tmp_path: Path) -> None
 
 
 def test_a_corrupt_stamp_is_replaced(tmp_path: Path) -> None:
-    pkg = _package(tmp_path, purge=False)
-    cache = pkg / "__pycache__"
-    cache.mkdir()
+    pkg, cache, fake = _cached_package(tmp_path, "nbc")
     (cache / STAMP_NAME).write_bytes(b"\xff\xfe not a digest")
-    fake = cache / "loop.loop-7.py312.nbc"
-    fake.write_bytes(b"x")
     assert purge_stale_caches(pkg) is True
     assert not fake.exists()
     assert purge_stale_caches(pkg) is False
