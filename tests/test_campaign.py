@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import socket
+import subprocess
+import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -168,6 +172,48 @@ def test_same_seed_same_results_local_and_dask(tmp_path: Path) -> None:
         np.testing.assert_array_equal(a.table[k], c.table[k], err_msg=k)
     other = run_campaign(CampaignSpec(n_plants=12, chunk=4, duration_s=1.0, seed=8), progress=None)
     assert not np.array_equal(a.table["hip_f_b"], other.table["hip_f_b"])
+
+
+def test_an_external_dask_scheduler_gives_the_same_results(tmp_path: Path) -> None:
+    # A scheduler and two single-thread workers in their own processes, as on a cluster, reached
+    # by `dask://HOST:PORT` only.
+    dask_cli = str(Path(sys.executable).with_name("dask"))
+    info = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen(
+        [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+         "--scheduler-file", str(info)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )]  # fmt: skip
+    try:
+        t0 = time.monotonic()
+        while not info.is_file() or not info.read_text().strip():
+            assert time.monotonic() - t0 < 60, "the scheduler did not start"
+            time.sleep(0.1)
+        address = json.loads(info.read_text())["address"]
+        procs += [subprocess.Popen(
+            [dask_cli, "worker", "--scheduler-file", str(info), "--nthreads", "1",
+             "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        ) for _ in range(2)]  # fmt: skip
+        remote = run_campaign(SMALL, executor="dask://" + address.removeprefix("tcp://"),
+                              progress=None)  # fmt: skip
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=30)
+    local = run_campaign(SMALL, executor="local", progress=None, workers=1)
+    assert not remote.failed and remote.summary["n_plants"] == 12
+    for k in local.table:
+        np.testing.assert_array_equal(local.table[k], remote.table[k], err_msg=k)
+
+
+def test_an_unreachable_scheduler_is_one_clear_line(capsys: pytest.CaptureFixture[str]) -> None:
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    assert main(["campaign", "--quiet", "--n-plants", "2", "--duration", "0.1",
+                 "--executor", f"dask://127.0.0.1:{port}"]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot reach the Dask scheduler" in err[0]
 
 
 def test_a_failing_chunk_is_reported_with_its_seed_and_the_rest_runs() -> None:
