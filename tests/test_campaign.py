@@ -21,7 +21,7 @@ from imrac.experiments import GaitExperiment, joint_controllers
 from imrac.plants import PRESETS, ActuatorChain, JointModel, LegModel, SensorChain, virtual_leg
 from imrac.plants._physical import default_links
 from imrac.sim import ZOHPlant, simulate_loop
-from imrac.sim._stats import leg_tracking_stats
+from imrac.sim._stats import leg_tracking_stats, tracking_stats
 from imrac.trajectories import gait_reference
 
 SMALL = CampaignSpec(n_plants=12, chunk=4, duration_s=1.0, seed=7)
@@ -148,6 +148,39 @@ def test_a_diverging_leg_is_flagged_on_both_joints() -> None:
     assert list(s["knee"]["diverged"]) == [True, False]
     assert np.isnan(s["hip"]["rms"][0]) and np.isnan(s["knee"]["me"][0])
     assert np.isfinite(s["knee"]["rms"][1]) and 10.0 < s["hip"]["me"][1] <= 20.0
+
+
+def test_a_plants_noise_does_not_depend_on_the_plants_before_it() -> None:
+    # Plant 1 (bounded) after a plant that diverges early, or after one that does not: the
+    # same noise, so the same statistics (bit for bit) — linear joints and legs alike.
+    sensor = SensorChain(counts_per_rev=8192, noise_std_rad=2e-4, delay_samples=1)
+    far = np.full(3000, 20.0)
+    m = PRESETS["amiri2023:hip"]
+    weak = [JointModel(m.b * f, m.a1, m.a2, m.a3, m.a4) for f in (0.01, 0.02)]
+    runs = []
+    for first in (m, weak[1]):
+        runs.append(tracking_stats(ZOHPlant([first, weak[0]], 1e-3), PD(50.0, 0.0), far,
+                                   actuator=ActuatorChain(), sensor=sensor,
+                                   rng=np.random.default_rng(3)))  # fmt: skip
+    assert list(runs[0]["diverged"]) == [True, False] and not runs[1]["diverged"].any()
+    for k in ("me", "ae", "rms"):
+        assert runs[0][k][1] == runs[1][k][1], k
+    p = virtual_leg("amiri2023:hip", "amiri2023:knee")
+
+    def weak_leg(f: float) -> LegModel:
+        tc = f * p.hip_motor.torque_constant_nm_per_a
+        return LegModel(replace(p, hip_motor=replace(p.hip_motor, torque_constant_nm_per_a=tc)))
+
+    ref = np.zeros((3000, 2))
+    ref[:, 0] = 20.0
+    legs = []
+    for first in (LegModel(p), weak_leg(0.004)):
+        legs.append(leg_tracking_stats([first, weak_leg(0.005)], (PD(50.0, 0.0), PD(1.0, 0.05)),
+                                       ref, dt=1e-3, actuator=ActuatorChain(), sensor=sensor,
+                                       rng=np.random.default_rng(3)))  # fmt: skip
+    assert legs[0]["hip"]["diverged"][0] and not legs[1]["hip"]["diverged"].any()
+    for j in ("hip", "knee"):
+        assert legs[0][j]["rms"][1] == legs[1][j]["rms"][1], j
 
 
 @pytest.mark.parametrize("dist", ["loguniform", "normal"])

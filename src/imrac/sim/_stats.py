@@ -56,6 +56,15 @@ def _delayed(buf: FloatArray, j: int, delay: int, th: float) -> float:
     return seen
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _skip_noise(rng: np.random.Generator, noise_std: float, n: int) -> None:
+    """Draw (and drop) the noise a diverged plant would have used: every plant consumes the
+    same number of draws, so a plant's noise never depends on the plants before it."""
+    if noise_std > 0.0:
+        for _ in range(n):
+            rng.normal(0.0, noise_std)
+
+
 @njit(cache=True, error_model="numpy")
 def _stats_loop(
     Ad: FloatArray, Bu: FloatArray, codes: NDArray[np.int64], P: FloatArray, S: FloatArray,
@@ -82,6 +91,7 @@ def _stats_loop(
             ok, me, sae, sse = _track(x0, ref[k], me, sae, sse, limit)
             if not ok:
                 diverged[b] = True
+                _skip_noise(rng, noise_std, K - k)
                 break
             y = quantise(_delayed(buf, 0, delay, x0), q)
             if noise_std > 0.0:
@@ -122,6 +132,7 @@ def _leg_stats_loop(
             ok1, m1, a1, e1 = _track(x1, ref[k, 1], m1, a1, e1, limit)
             if not (ok0 and ok1):
                 diverged[b] = True
+                _skip_noise(rng, noise_std, 2 * (K - k))
                 break
             y0 = quantise(_delayed(buf, 0, delay, x0), q)
             if noise_std > 0.0:
@@ -165,7 +176,8 @@ def tracking_stats(
         Desired angle per period.
     actuator, sensor : ActuatorChain, SensorChain
     rng : numpy.random.Generator
-        Seeds the measurement noise.
+        Seeds the measurement noise: plant ``b`` uses draws ``b K .. (b + 1) K - 1`` of its
+        stream, whether or not earlier plants diverged.
 
     Returns
     -------
@@ -240,7 +252,8 @@ def leg_tracking_stats(
         Control period, s.
     actuator, sensor : ActuatorChain, SensorChain
     rng : numpy.random.Generator
-        Seeds the measurement noise (drawn per leg, period, then joint).
+        Seeds the measurement noise: per leg, period, then joint; leg ``b`` uses draws
+        ``2 b K .. 2 (b + 1) K - 1`` whether or not earlier legs diverged.
 
     Returns
     -------
