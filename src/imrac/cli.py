@@ -20,6 +20,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .adaptive import AdaptiveError
+from .cli_args import number_arg
 from .cli_campaign import CampaignUsageError, add_campaign_parser
 from .cli_experiment import ExperimentUsageError, add_experiment_parser
 from .cli_identify import IdentifyUsageError, add_identify_parsers
@@ -54,19 +55,6 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise UsageError(message)
-
-
-def _finite_float(name: str) -> Any:
-    def conv(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
-        return v
-
-    return conv
 
 
 def load_model_file(path_text: str) -> JointModel:
@@ -439,15 +427,15 @@ def build_parser() -> argparse.ArgumentParser:
     ss.add_argument(
         "--gains", required=True, help="e.g. K=1.6017,Lambda=2.1741 or Kp=..,Ki=..,Kd=.."
     )
-    ss.add_argument("--t-end", type=_finite_float("--t-end"), default=10.0, help="horizon [s]")
-    ss.add_argument("--dt", type=_finite_float("--dt"), default=1e-3, help="sample period [s]")
+    ss.add_argument("--t-end", type=number_arg("--t-end"), default=10.0, help="horizon [s]")
+    ss.add_argument("--dt", type=number_arg("--dt"), default=1e-3, help="sample period [s]")
     ss.add_argument("--sampled", action="store_true", help="sampled-data loop (ZOH, PWM, ...)")
-    ss.add_argument("--v-max", type=_finite_float("--v-max"), default=12.0, help="supply [V]")
+    ss.add_argument("--v-max", type=number_arg("--v-max"), default=12.0, help="supply [V]")
     ss.add_argument("--no-saturation", action="store_true", help="sampled: no voltage limit")
     ss.add_argument("--pwm-bits", type=int, default=8, help="sampled: PWM bits (0 = off)")
     ss.add_argument("--encoder-cpr", type=int, default=0, help="sampled: encoder counts/rev")
     ss.add_argument(
-        "--noise-std-rad", type=_finite_float("--noise-std-rad"), default=0.0,
+        "--noise-std-rad", type=number_arg("--noise-std-rad"), default=0.0,
         help="sampled: measurement noise std [rad]",
     )  # fmt: skip
     ss.add_argument("--delay-samples", type=int, default=0, help="sampled: sensor delay")
@@ -461,8 +449,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--method", required=True, type=str.lower, choices=list(METHODS))
     st.add_argument("--controller", type=str.lower, choices=list(CONTROLLER_GAINS), default="pd")
     st.add_argument("--objective", type=str.lower, choices=list(CRITERIA), default="itae")
-    st.add_argument("--t-end", type=_finite_float("--t-end"), default=10.0, help="horizon [s]")
-    st.add_argument("--dt", type=_finite_float("--dt"), default=1e-3, help="sample period [s]")
+    st.add_argument("--t-end", type=number_arg("--t-end"), default=10.0, help="horizon [s]")
+    st.add_argument("--dt", type=number_arg("--dt"), default=1e-3, help="sample period [s]")
     st.add_argument("--seed", type=int, default=0, help="random seed (ga, pso, de)")
     st.add_argument(
         "--saturate", action="store_true", help="actuator-aware: ±12 V saturated sampled loop"

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
+from .cli_args import number_arg
 from .metrics._json import json_value
 
 __all__ = ["CampaignUsageError", "add_campaign_parser"]
@@ -26,10 +26,6 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         controllers = parse_controllers(args.controllers)
     except ExperimentError as exc:
         raise CampaignUsageError(str(exc)) from None
-    for name in ("perturb", "duration", "noise_std_rad"):
-        v = getattr(args, name)
-        if not math.isfinite(v):
-            raise CampaignUsageError(f"--{name.replace('_', '-')} must be finite, got {v}")
     fail = tuple(int(x) for x in args.fail_chunk) if args.fail_chunk else ()
     try:
         spec = CampaignSpec(
@@ -79,7 +75,8 @@ def add_campaign_parser(sub: Any) -> None:
     c = sub.add_parser("campaign", help="Monte Carlo robustness over perturbed plants")
     c.add_argument("--plant", default="amiri2023", help="nominal family: amiri2023|amiri2019")
     c.add_argument("--n-plants", type=int, default=1000)
-    c.add_argument("--perturb", type=float, default=0.2, help="relative spread (0.2 = ±20 %%)")
+    c.add_argument("--perturb", type=number_arg("--perturb"), default=0.2,
+                   help="relative spread (0.2 = ±20 %%)")  # fmt: skip
     c.add_argument("--distribution", choices=["loguniform", "normal"], default="loguniform")
     c.add_argument(
         "--perturb-target", choices=["coefficients", "physical"], default="coefficients",
@@ -87,11 +84,11 @@ def add_campaign_parser(sub: Any) -> None:
         "link and motor parameter of the virtual leg, simulated through the nonlinear model",
     )  # fmt: skip
     c.add_argument("--controllers", default="mrac,imrac-zn,imrac")
-    c.add_argument("--duration", type=float, default=78.0, help="s of walking")
+    c.add_argument("--duration", type=number_arg("--duration"), default=78.0, help="s of walking")
     c.add_argument("--executor", default="local", help="local | dask-local | dask://HOST:PORT")
     c.add_argument("--chunk", type=int, default=500, help="plants per chunk")
     c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--noise-std-rad", type=float, default=2e-4)
+    c.add_argument("--noise-std-rad", type=number_arg("--noise-std-rad"), default=2e-4)
     c.add_argument("--delay-samples", type=int, default=1)
     c.add_argument("--robust", action="store_true", help="robust MIT rule")
     c.add_argument("--out", help="directory: chunks, results.parquet, summary, figures")

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from .adaptive import AdaptiveError
+from .cli_args import number_arg
 from .experiments import GaitExperiment, GaitResult, parse_controllers, run_gait_experiment
 from .metrics._json import json_value
 from .trajectories import TrajectoryError, load_trajectory_csv
@@ -21,19 +22,6 @@ __all__ = ["add_experiment_parser", "write_gait_outputs"]
 
 class ExperimentUsageError(Exception):
     """Bad experiment input (reported by the CLI as one line, exit 2)."""
-
-
-def _positive(name: str) -> Any:
-    def conv(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (math.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text!r}")
-        return v
-
-    return conv
 
 
 def _rates(text: str) -> dict[str, tuple[float, ...]]:
@@ -88,8 +76,8 @@ def add_experiment_parser(sub: Any, handler: Any) -> None:
     g.add_argument("--knee-model", help="knee model instead of the family's (as --hip-model)")
     g.add_argument("--truth", choices=["nonlinear", "linear"], default="nonlinear")
     g.add_argument("--controllers", default="mrac,imrac-zn,imrac")
-    g.add_argument("--duration", type=_positive("--duration"), default=78.0, help="s")
-    g.add_argument("--stride", type=_positive("--stride"), default=2.5, help="stride period, s")
+    g.add_argument("--duration", type=number_arg("--duration", 0), default=78.0, help="s")
+    g.add_argument("--stride", type=number_arg("--stride", 0), default=2.5, help="stride period, s")
     g.add_argument("--amplitude", type=float, default=1.0, help="share of normal range")
     g.add_argument("--trajectory-csv", help="reference CSV (t_s, hip_deg|hip_rad, knee_...)")
     g.add_argument("--rates", help="adaptation gains, e.g. 1,1 or hip=1,1;knee=2,2")

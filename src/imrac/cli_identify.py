@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from .cli_runtime import _number, stop_signals
+from .cli_args import number_arg
+from .cli_runtime import stop_signals
 from .metrics._json import json_value
 
 __all__ = ["IdentifyUsageError", "add_identify_parsers"]
@@ -327,12 +328,12 @@ def add_identify_parsers(sub: Any) -> None:
     e.add_argument("--device", default="virtual", help="virtual | serial:PORT[@BAUD] | tcp://..")
     e.add_argument("--joint", default="left_hip", help="left_hip, left_knee, right_hip, ...")
     e.add_argument("--signal", type=str.lower, choices=list(EXCITATION_SIGNALS), default="prbs")
-    e.add_argument("--amplitude-v", type=_number("--amplitude-v", 0), default=0.047,
+    e.add_argument("--amplitude-v", type=number_arg("--amplitude-v", 0), default=0.047,
                    help="V (default one 8-bit PWM step)")  # fmt: skip
     e.add_argument("--offset-v", type=float, help="V (default 0; the knee: the amplitude)")
-    e.add_argument("--duration", type=_number("--duration", 0), default=30.0, help="s")
-    e.add_argument("--rate", type=_number("--rate", 0), default=1000.0, help="Hz")
-    e.add_argument("--bit-ms", type=_number("--bit-ms", 0), default=200.0, help="PRBS bit, ms")
+    e.add_argument("--duration", type=number_arg("--duration", 0), default=30.0, help="s")
+    e.add_argument("--rate", type=number_arg("--rate", 0), default=1000.0, help="Hz")
+    e.add_argument("--bit-ms", type=number_arg("--bit-ms", 0), default=200.0, help="PRBS bit, ms")
     e.add_argument("--closed-loop", action="store_true",
                    help="excite about the hold controller's output (for joints that an open-loop"
                         " excitation drives out of range)")  # fmt: skip

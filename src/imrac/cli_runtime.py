@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .cli_args import number_arg
 from .metrics._json import json_value
 
 __all__ = ["EXIT_FAULT", "RuntimeUsageError", "add_runtime_parsers"]
@@ -31,27 +32,6 @@ EXIT_FAULT = 3
 
 class RuntimeUsageError(Exception):
     """Bad runtime input (one line, exit 2)."""
-
-
-def _number(
-    name: str, lo: float | None = None, hi: float | None = None, strict: bool = True
-) -> Any:
-    def conv(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
-        if lo is not None and (v <= lo if strict else v < lo):
-            raise argparse.ArgumentTypeError(
-                f"{name} must be {'>' if strict else '>='} {lo:g}, got {text!r}"
-            )
-        if hi is not None and v > hi:
-            raise argparse.ArgumentTypeError(f"{name} must be <= {hi:g}, got {text!r}")
-        return v
-
-    return conv
 
 
 def _host_port(flag: str, text: str) -> tuple[str, int]:
@@ -450,19 +430,19 @@ def add_runtime_parsers(sub: Any) -> None:
     r.add_argument("--controller", required=True, type=str.lower,
                    help="imrac | imrac-zn | mrac | pd | pid")  # fmt: skip
     r.add_argument("--family", help="joint models and adaptive law: amiri2023 | amiri2019")
-    r.add_argument("--rate", type=_number("--rate", 0, 10_000), default=1000.0, help="Hz")
-    r.add_argument("--duration", type=_number("--duration", 0), default=10.0, help="s")
+    r.add_argument("--rate", type=number_arg("--rate", 0, 10_000), default=1000.0, help="Hz")
+    r.add_argument("--duration", type=number_arg("--duration", 0), default=10.0, help="s")
     r.add_argument("--trajectory", default="gait", help="gait | CSV (t_s, hip_deg, knee_deg)")
-    r.add_argument("--stride", type=_number("--stride", 0), default=2.5, help="stride period, s")
-    r.add_argument("--amplitude", type=_number("--amplitude", 0, 1.5, strict=False), default=0.5,
+    r.add_argument("--stride", type=number_arg("--stride", 0), default=2.5, help="stride period, s")
+    r.add_argument("--amplitude", type=number_arg("--amplitude", 0, 1.5, strict=False), default=0.5,
                    help="share of the normal range of motion")  # fmt: skip
     r.add_argument("--gains", help="initial gains, e.g. hip=5.34,19.9;knee=2.77,8.92")
     r.add_argument("--hip-model", help="hip model instead of the family's: preset, b,a1..a4, file:")
     r.add_argument("--knee-model", help="knee model instead of the family's (as --hip-model)")
     r.add_argument("--counts-per-rev", type=int, default=8192, help="encoder counts per rev")
-    r.add_argument("--max-speed", type=_number("--max-speed", 0), default=10.0,
+    r.add_argument("--max-speed", type=number_arg("--max-speed", 0), default=10.0,
                    help="joint speed limit, rad/s")  # fmt: skip
-    r.add_argument("--link-timeout-ms", type=_number("--link-timeout-ms", 0), default=50.0)
+    r.add_argument("--link-timeout-ms", type=number_arg("--link-timeout-ms", 0), default=50.0)
     r.add_argument("--plain-mit", action="store_true",
                    help="the papers' MIT rule without the robust modifications")  # fmt: skip
     r.add_argument("--realtime", action="store_true",
@@ -475,20 +455,20 @@ def add_runtime_parsers(sub: Any) -> None:
     v = sub.add_parser("virtual-device", help="the virtual exoskeleton behind a pseudo-terminal")
     v.add_argument("--pty", action="store_true", help="serve on a pty; prints its path first")
     v.add_argument("--family", default="amiri2023", choices=["amiri2023", "amiri2019"])
-    v.add_argument("--watchdog-ms", type=_number("--watchdog-ms", 0), default=50.0)
+    v.add_argument("--watchdog-ms", type=number_arg("--watchdog-ms", 0), default=50.0)
     v.add_argument("--counts-per-rev", type=int, default=8192)
-    v.add_argument("--corrupt", type=_number("--corrupt", 0, 1, strict=False), default=0.0,
+    v.add_argument("--corrupt", type=number_arg("--corrupt", 0, 1, strict=False), default=0.0,
                    help="probability a STATUS frame is corrupted")  # fmt: skip
-    v.add_argument("--drop", type=_number("--drop", 0, 1, strict=False), default=0.0,
+    v.add_argument("--drop", type=number_arg("--drop", 0, 1, strict=False), default=0.0,
                    help="probability a STATUS frame is lost")  # fmt: skip
-    v.add_argument("--delay-ms", type=_number("--delay-ms", 0, strict=False), default=0.0)
-    v.add_argument("--glitch-at", type=_number("--glitch-at", 0, strict=False),
+    v.add_argument("--delay-ms", type=number_arg("--delay-ms", 0, strict=False), default=0.0)
+    v.add_argument("--glitch-at", type=number_arg("--glitch-at", 0, strict=False),
                    help="s: encoder 0 jumps 500 counts")  # fmt: skip
-    v.add_argument("--estop-at", type=_number("--estop-at", 0, strict=False),
+    v.add_argument("--estop-at", type=number_arg("--estop-at", 0, strict=False),
                    help="s: the e-stop input opens")  # fmt: skip
-    v.add_argument("--vanish-at", type=_number("--vanish-at", 0, strict=False),
+    v.add_argument("--vanish-at", type=number_arg("--vanish-at", 0, strict=False),
                    help="s: the device disappears (pty closed)")  # fmt: skip
-    v.add_argument("--mute-at", type=_number("--mute-at", 0, strict=False),
+    v.add_argument("--mute-at", type=number_arg("--mute-at", 0, strict=False),
                    help="s: the device stops answering")  # fmt: skip
     v.add_argument("--seed", type=int, default=0)
     v.set_defaults(func=_cmd_virtual_device)
@@ -496,7 +476,7 @@ def add_runtime_parsers(sub: Any) -> None:
     y = sub.add_parser("relay", help="Raspberry Pi bridge: Arduino serial <-> PC over TCP")
     y.add_argument("--serial", required=True, help="PORT[@BAUD] of the Arduino")
     y.add_argument("--listen", required=True, help="HOST:PORT for the PC (port 0: any)")
-    y.add_argument("--pc-timeout-ms", type=_number("--pc-timeout-ms", 0), default=100.0,
+    y.add_argument("--pc-timeout-ms", type=number_arg("--pc-timeout-ms", 0), default=100.0,
                    help="PC silence that counts as a dropped link")  # fmt: skip
     y.set_defaults(func=_cmd_relay)
 

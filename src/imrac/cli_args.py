@@ -1,0 +1,40 @@
+"""Argument types shared by every ``imrac`` sub-command (one converter for numeric flags)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+__all__ = ["number_arg"]
+
+
+def number_arg(
+    name: str, lo: float | None = None, hi: float | None = None, strict: bool = True
+) -> Callable[[str], float]:
+    """An argparse ``type`` for a finite number flag ``name`` within optional bounds.
+
+    ``lo`` is exclusive when ``strict`` (``--rate 0`` refused), inclusive otherwise; ``hi`` is
+    inclusive.  A bad value becomes argparse's one-line error (exit status 2 from the CLI).
+
+    Examples
+    --------
+    >>> number_arg("--rate", 0)("1000")
+    1000.0
+    """
+
+    def conv(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if lo is not None and (v <= lo if strict else v < lo):
+            what = ("positive" if lo == 0 else f"> {lo:g}") if strict else f">= {lo:g}"
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text!r}")
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"{name} must be <= {hi:g}, got {text!r}")
+        return v
+
+    return conv
