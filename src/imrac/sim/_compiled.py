@@ -44,6 +44,18 @@ def quantise(angle: float, q: float) -> float:
     return float(np.floor(angle / q) * q) if q > 0.0 else angle
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def delayed(buf: FloatArray, j: int, delay: int, th: float) -> float:
+    """Push ``th`` into delay line ``j`` (``buf[:, j]``); the angle ``delay`` periods old."""
+    if delay == 0:
+        return th
+    seen = float(buf[0, j])
+    for d in range(delay - 1):
+        buf[d, j] = buf[d + 1, j]
+    buf[delay - 1, j] = th
+    return seen
+
+
 @njit(cache=True)
 def _loop(
     kind: int, Ad: FloatArray, Bu: FloatArray, Bt: FloatArray, has_bt: bool,
@@ -63,13 +75,13 @@ def _loop(
     theta_m = np.full((K, B, J), np.nan)
     x = x0.copy()
     th = np.empty((B, J))
-    buf = np.empty((max(delay, 1), B, J))
+    buf = np.empty((max(delay, 1), B * J))  # delay line of member b, joint j: column b J + j
     # Delay line filled with the initial angles (the joint was at rest before t = 0).
     for b in range(B):
         for j in range(J):
             th[b, j] = x[b, 3 * j] if kind == 0 else x[b, j]
             for d in range(delay):
-                buf[d, b, j] = th[b, j]
+                buf[d, b * J + j] = th[b, j]
     v = np.empty((B, J))
     ul = np.empty((B, 2))
     tl = np.zeros((B, 2))
@@ -79,13 +91,7 @@ def _loop(
             for j in range(J):
                 th[b, j] = x[b, 3 * j] if kind == 0 else x[b, j]
             for j in range(J):
-                seen = th[b, j]
-                if delay > 0:
-                    seen = buf[0, b, j]
-                    for d in range(delay - 1):
-                        buf[d, b, j] = buf[d + 1, b, j]
-                    buf[delay - 1, b, j] = th[b, j]
-                y = quantise(seen, q)
+                y = quantise(delayed(buf, b * J + j, delay, th[b, j]), q)
                 if has_noise:
                     y = y + noise[k, b, j]
                 u = controller_step(codes[b, j], P[b, j], S[b, j], ref[k, b, j], y)

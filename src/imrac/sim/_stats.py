@@ -22,7 +22,7 @@ from ..control._kernels import controller_step
 from ..plants._chain import ActuatorChain, SensorChain
 from ..plants._leg import LegModel
 from ..plants._leg_kernel import leg_rk4_one
-from ._compiled import actuate, quantise
+from ._compiled import actuate, delayed, quantise
 from ._sampled import DIVERGED_RAD, ZOHPlant
 
 FloatArray = NDArray[np.float64]
@@ -42,18 +42,6 @@ def _track(
     e = r - th
     ae = abs(e)
     return True, max(me, ae), sae + ae, sse + e * e
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _delayed(buf: FloatArray, j: int, delay: int, th: float) -> float:
-    """Push ``th`` into joint ``j``'s delay line ``buf[:, j]``; the angle ``delay`` periods old."""
-    if delay == 0:
-        return th
-    seen = float(buf[0, j])
-    for d in range(delay - 1):
-        buf[d, j] = buf[d + 1, j]
-    buf[delay - 1, j] = th
-    return seen
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -93,7 +81,7 @@ def _stats_loop(
                 diverged[b] = True
                 _skip_noise(rng, noise_std, K - k)
                 break
-            y = quantise(_delayed(buf, 0, delay, x0), q)
+            y = quantise(delayed(buf, 0, delay, x0), q)
             if noise_std > 0.0:
                 y += rng.normal(0.0, noise_std)
             vv = actuate(controller_step(code, Pb, Sb, ref[k], y), v_max, pwm_full)
@@ -134,10 +122,10 @@ def _leg_stats_loop(
                 diverged[b] = True
                 _skip_noise(rng, noise_std, 2 * (K - k))
                 break
-            y0 = quantise(_delayed(buf, 0, delay, x0), q)
+            y0 = quantise(delayed(buf, 0, delay, x0), q)
             if noise_std > 0.0:
                 y0 += rng.normal(0.0, noise_std)
-            y1 = quantise(_delayed(buf, 1, delay, x1), q)
+            y1 = quantise(delayed(buf, 1, delay, x1), q)
             if noise_std > 0.0:
                 y1 += rng.normal(0.0, noise_std)
             v0 = actuate(controller_step(codes[0], p0, s0, ref[k, 0], y0), v_max, pwm_full)
@@ -195,18 +183,24 @@ def tracking_stats(
     ((2,), False)
     """
     B = plants.size
-    if not (hasattr(controller, "kernel_specs") and hasattr(controller, "pack_state")):
-        raise ValueError("tracking_stats needs a controller with compiled kernels")
-    code, P = controller.kernel_specs(B)
-    S = controller.pack_state(controller.initial_state((B,)))
+    code, P, S = _kernel_rows(controller, B, "tracking_stats")
     ref = np.ascontiguousarray(np.asarray(reference_rad, dtype=float).reshape(-1))
     sums, div = _stats_loop(
         np.ascontiguousarray(plants.Ad), np.ascontiguousarray(plants.Bu),
-        np.full(B, code, dtype=np.int64), np.ascontiguousarray(P, dtype=np.float64),
-        np.ascontiguousarray(S, dtype=np.float64), ref, float(sensor.noise_std_rad),
+        np.full(B, code, dtype=np.int64), P, S, ref, float(sensor.noise_std_rad),
         rng, *_chain_args(actuator, sensor), float(diverged_rad),
     )  # fmt: skip
     return _finish(sums, div, ref.shape[0])
+
+
+def _kernel_rows(controller: Any, n: int, who: str) -> tuple[int, FloatArray, FloatArray]:
+    """The controller's kernel code, parameter rows and initial state rows for ``n`` plants."""
+    if not (hasattr(controller, "kernel_specs") and hasattr(controller, "pack_state")):
+        raise ValueError(f"{who} needs controllers with compiled kernels")
+    code, P = controller.kernel_specs(n)
+    S = controller.pack_state(controller.initial_state((n,)))
+    return (int(code), np.ascontiguousarray(P, dtype=np.float64),
+            np.ascontiguousarray(S, dtype=np.float64))  # fmt: skip
 
 
 def _chain_args(actuator: ActuatorChain, sensor: SensorChain) -> tuple[float, float, float, int]:
@@ -281,14 +275,7 @@ def leg_tracking_stats(
     for leg in legs:
         if not isinstance(leg, LegModel) or leg.locked != "none":
             raise ValueError("legs must be LegModel instances with no joint locked")
-    rows = []
-    for ctrl in controllers:
-        if not (hasattr(ctrl, "kernel_specs") and hasattr(ctrl, "pack_state")):
-            raise ValueError("leg_tracking_stats needs controllers with compiled kernels")
-        code, P = ctrl.kernel_specs(n)
-        S = ctrl.pack_state(ctrl.initial_state((n,)))
-        rows.append((code, np.ascontiguousarray(P, dtype=np.float64),
-                     np.ascontiguousarray(S, dtype=np.float64)))  # fmt: skip
+    rows = [_kernel_rows(ctrl, n, "leg_tracking_stats") for ctrl in controllers]
     consts = np.ascontiguousarray(np.stack([leg._consts for leg in legs]))
     steps = np.array([leg.default_substeps(dt) for leg in legs], dtype=np.int64)
     sums, div = _leg_stats_loop(
