@@ -79,10 +79,10 @@ class CampaignSpec:
         Log-uniform over that interval, or normal with σ = perturb / 2 truncated to it.
     target : {"coefficients", "physical"}
         ``coefficients``: the coefficients ``b, a1..a4`` of each joint's transfer function,
-        each joint simulated on its own (exact ZOH).  ``physical``: every link and motor
-        parameter of the virtual exoskeleton leg whose linearisation is the nominal pair of
-        models (:func:`~imrac.plants.virtual_leg`), simulated through the nonlinear coupled
-        leg (RK4) with both joints walking together.
+        each joint simulated on its own (exact ZOH).  ``physical``: the link and motor
+        parameters (:data:`PHYSICAL`) of the virtual exoskeleton leg whose linearisation is the
+        nominal pair of models (:func:`~imrac.plants.virtual_leg`), simulated through the
+        nonlinear coupled leg (RK4) with both joints walking together.
     controllers : tuple of str
     duration_s, dt, stride_s, amplitude : float
         The walk (Schwartz 2008 gait) and the control period.

@@ -55,7 +55,7 @@ def _skip_noise(rng: np.random.Generator, noise_std: float, n: int) -> None:
 
 @njit(cache=True, error_model="numpy")
 def _stats_loop(
-    Ad: FloatArray, Bu: FloatArray, codes: NDArray[np.int64], P: FloatArray, S: FloatArray,
+    Ad: FloatArray, Bu: FloatArray, code: int, P: FloatArray, S: FloatArray,
     ref: FloatArray, noise_std: float, rng: np.random.Generator, v_max: float, pwm_full: float,
     q: float, delay: int, limit: float,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:  # fmt: skip
@@ -68,7 +68,6 @@ def _stats_loop(
         buf[:] = 0.0
         Pb = P[b]  # one view per plant: a slice per period costs atomic reference counting
         Sb = S[b]
-        code = codes[b]
         a00, a01, a02 = Ad[b, 0, 0], Ad[b, 0, 1], Ad[b, 0, 2]
         a10, a11, a12 = Ad[b, 1, 0], Ad[b, 1, 1], Ad[b, 1, 2]
         a20, a21, a22 = Ad[b, 2, 0], Ad[b, 2, 1], Ad[b, 2, 2]
@@ -187,7 +186,7 @@ def tracking_stats(
     ref = np.ascontiguousarray(np.asarray(reference_rad, dtype=float).reshape(-1))
     sums, div = _stats_loop(
         np.ascontiguousarray(plants.Ad), np.ascontiguousarray(plants.Bu),
-        np.full(B, code, dtype=np.int64), P, S, ref, float(sensor.noise_std_rad),
+        code, P, S, ref, float(sensor.noise_std_rad),
         rng, *_chain_args(actuator, sensor), float(diverged_rad),
     )  # fmt: skip
     return _finish(sums, div, ref.shape[0])
