@@ -34,19 +34,6 @@ class RuntimeUsageError(Exception):
     """Bad runtime input (one line, exit 2)."""
 
 
-def _host_port(flag: str, text: str) -> tuple[str, int]:
-    host, colon, port_s = text.rpartition(":")
-    if not colon or not host:
-        raise RuntimeUsageError(f"{flag} must be HOST:PORT, got {text!r}")
-    try:
-        port = int(port_s)
-    except ValueError:
-        raise RuntimeUsageError(f"{flag}: port {port_s!r} is not an integer") from None
-    if not 0 <= port < 65536:
-        raise RuntimeUsageError(f"{flag}: port must be in 0..65535, got {port}")
-    return host.strip("[]"), port
-
-
 @contextlib.contextmanager
 def stop_signals(on_usr1: Callable[[], None] | None = None) -> Iterator[threading.Event]:
     """While the block runs, SIGINT and SIGTERM set the yielded event (the loop then commands
@@ -350,11 +337,14 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
 
 
 def _cmd_relay(args: argparse.Namespace) -> int:
-    from .hw.device import DeviceSpecError, parse_device_spec
+    from .hw.device import DeviceSpecError, parse_device_spec, parse_host_port
     from .hw.relay import run_relay
     from .hw.transport import LinkError, SerialTransport
 
-    listen = _host_port("--listen", args.listen)
+    try:
+        listen = parse_host_port(args.listen, lowest_port=0)
+    except ValueError as exc:
+        raise RuntimeUsageError(f"--listen: {exc}") from None
     try:
         _, opts = parse_device_spec("serial:" + args.serial)
     except DeviceSpecError as exc:

@@ -43,7 +43,14 @@ from .virtual import VirtualExoskeleton
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Device", "DeviceSpecError", "Measurement", "open_device", "parse_device_spec"]
+__all__ = [
+    "Device",
+    "DeviceSpecError",
+    "Measurement",
+    "open_device",
+    "parse_device_spec",
+    "parse_host_port",
+]
 
 
 class DeviceSpecError(ValueError):
@@ -197,6 +204,22 @@ def _unexpected(packet: Packet) -> ProtocolError:
     )
 
 
+def parse_host_port(text: str, *, lowest_port: int = 1, form: str = "HOST:PORT") -> tuple[str, int]:
+    """``HOST:PORT`` (IPv6 hosts in brackets) as ``(host, port)``; ValueError saying what is
+    wrong (``form``: how the expected syntax is named).  ``lowest_port=0`` admits port 0
+    (listen on any free port)."""
+    host, colon, port_s = text.rpartition(":")
+    if not colon or not host:
+        raise ValueError(f"expected {form}, got {text!r}")
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise ValueError(f"port {port_s!r} is not an integer") from None
+    if not lowest_port <= port < 65536:
+        raise ValueError(f"port must be in {lowest_port}..65535, got {port}")
+    return host.strip("[]"), port
+
+
 def parse_device_spec(spec: str) -> tuple[str, dict[str, object]]:
     """``"virtual"`` / ``"virtual:amiri2019"`` / ``"serial:PORT[@BAUD]"`` / ``"tcp://HOST:PORT"``.
 
@@ -238,17 +261,11 @@ def parse_device_spec(spec: str) -> tuple[str, dict[str, object]]:
                 raise DeviceSpecError(f"device {spec!r}: baud must be positive")
         return "serial", {"port": port, "baud": baud}
     if s.startswith("tcp://"):
-        rest = s[len("tcp://") :]
-        host, colon, port_s = rest.rpartition(":")
-        if not colon or not host:
-            raise DeviceSpecError(f"device {spec!r}: expected tcp://HOST:PORT")
         try:
-            tcp_port = int(port_s)
-        except ValueError:
-            raise DeviceSpecError(f"device {spec!r}: port {port_s!r} is not an integer") from None
-        if not 0 < tcp_port < 65536:
-            raise DeviceSpecError(f"device {spec!r}: port must be in 1..65535")
-        return "tcp", {"host": host.strip("[]"), "port": tcp_port}
+            host, tcp_port = parse_host_port(s[len("tcp://") :], form="tcp://HOST:PORT")
+        except ValueError as exc:
+            raise DeviceSpecError(f"device {spec!r}: {exc}") from None
+        return "tcp", {"host": host, "port": tcp_port}
     raise DeviceSpecError(
         f"unknown device {spec!r}: expected virtual, serial:PORT[@BAUD] or tcp://HOST:PORT"
     )
