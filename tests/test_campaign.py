@@ -337,12 +337,39 @@ def test_cli_physical_target(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         ["--duration", "-1"],
         ["--plant", "nosuch"],
         ["--seed", "-1"],
+        ["--n-plants", "many"],
+        ["--noise-std-rad", "-1"],
+        ["--delay-samples", "-1"],
     ],
 )
 def test_cli_bad_input(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["campaign", "--quiet", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("imrac: error:")
+
+
+def test_cli_bad_out_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    a_file = tmp_path / "results.txt"
+    a_file.write_text("keep")
+    small = ["campaign", "--quiet", "--n-plants", "2", "--duration", "0.1"]
+    for out, what in ((a_file, "not a directory"), (tmp_path / "no" / "such", "does not exist")):
+        assert main([*small, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and what in err[0]
+    assert a_file.read_text() == "keep" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "results.txt"
+    ]
+    # A directory that holds another campaign is refused unless --resume (and then only with the
+    # same settings), and keeps what it had.
+    out = tmp_path / "camp"
+    assert main([*small, "--out", str(out)]) == 0
+    capsys.readouterr()
+    before = sorted(p.name for p in out.rglob("*"))
+    assert main([*small, "--out", str(out)]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main([*small, "--seed", "5", "--out", str(out), "--resume"]) == 2
+    assert "seed" in capsys.readouterr().err
+    assert sorted(p.name for p in out.rglob("*")) == before
 
 
 def test_dask_missing_is_a_clear_message(monkeypatch: pytest.MonkeyPatch) -> None:
