@@ -348,6 +348,18 @@ def test_cli_bad_input(argv: list[str], capsys: pytest.CaptureFixture[str]) -> N
     assert len(err) == 1 and err[0].startswith("imrac: error:")
 
 
+def test_cli_progress_bar_goes_to_stderr(capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["campaign", "--n-plants", "6", "--chunk", "2", "--duration", "0.2", "--json"])
+    assert rc == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["n_plants"] == 6  # stdout stays pure JSON
+    frames = cap.err.split("\r")
+    assert [f.split("] ")[1].split(" chunks")[0] for f in frames if f] == [
+        "0/3", "1/3", "2/3", "3/3"
+    ]  # fmt: skip
+    assert cap.err.endswith("\n") and "[" + "#" * 30 + "]" in frames[-1]
+
+
 def test_cli_bad_out_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     a_file = tmp_path / "results.txt"
     a_file.write_text("keep")
