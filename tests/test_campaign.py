@@ -306,7 +306,21 @@ def test_cli_json_and_outputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         assert (out / f).is_file(), f
     import pyarrow.parquet as pq
 
-    assert pq.read_table(out / "results.parquet").num_rows == 8
+    tab = pq.read_table(out / "results.parquet").to_pydict()
+    assert len(tab["plant"]) == 8
+    # The summary recomputed here from the per-plant table, plant by plant.
+    for j in ("hip", "knee"):
+        mrac = [r for r, dv in zip(tab[f"mrac_{j}_rms"], tab[f"mrac_{j}_diverged"], strict=True)
+                if not dv]  # fmt: skip
+        s = d["summary"]["mrac"][j]
+        assert s["rms_p50"] == pytest.approx(float(np.median(mrac)), rel=1e-12)
+        assert s["diverged"] == pytest.approx(sum(tab[f"mrac_{j}_diverged"]) / 8)
+        wins = 0
+        for k in range(8):
+            ri, rm = tab[f"imrac_{j}_rms"][k], tab[f"mrac_{j}_rms"][k]
+            if not tab[f"imrac_{j}_diverged"][k] and (tab[f"mrac_{j}_diverged"][k] or ri < rm):
+                wins += 1
+        assert d["share_imrac_beats_mrac"][j] == pytest.approx(wins / 8)
 
 
 def test_cli_physical_target(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
