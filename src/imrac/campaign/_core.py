@@ -9,7 +9,7 @@ executor runs it.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from ..experiments._gait import CONTROLLERS, JOINTS, GaitExperiment, joint_controllers
 from ..plants._chain import ActuatorChain, SensorChain
 from ..plants._joint import preset_family
-from ..plants._leg import LegModel, LegParams, virtual_leg
+from ..plants._leg import PHYSICAL_PARAMETERS, LegModel, LegParams, scale_leg, virtual_leg
 from ..sim._sampled import ZOHPlant
 from ..sim._stats import TrackingStats, leg_tracking_stats, tracking_stats
 from ..trajectories import gait_reference
@@ -41,20 +41,8 @@ __all__ = [
 DISTRIBUTIONS: tuple[str, ...] = ("loguniform", "normal")
 TARGETS: tuple[str, ...] = ("coefficients", "physical")
 COEFFICIENTS: tuple[str, ...] = ("b", "a1", "a2", "a3", "a4")
-# The physical parameters perturbed in ``target="physical"``: every field of the links and
-# motors of :class:`~imrac.plants.LegParams` that enters the dynamics — not the shank's length
-# (only its centre of mass and inertia do), not the back-EMF constants (0 in the virtual leg,
-# the papers' form, so a factor would change nothing), not gravity (not a plant property).
-LINK_FIELDS: tuple[str, ...] = ("mass_kg", "length_m", "com_m", "inertia_kgm2")
-MOTOR_FIELDS: tuple[str, ...] = (
-    "resistance_ohm", "inductance_h", "torque_constant_nm_per_a", "gear_ratio",
-    "rotor_inertia_kgm2", "viscous_friction_nms_per_rad",
-)  # fmt: skip
-PHYSICAL: tuple[tuple[str, str], ...] = tuple(
-    [("thigh", f) for f in LINK_FIELDS]
-    + [("shank", f) for f in LINK_FIELDS if f != "length_m"]
-    + [(part, f) for part in ("hip_motor", "knee_motor") for f in MOTOR_FIELDS]
-)
+# The physical parameters perturbed in ``target="physical"`` (see the plants' definition).
+PHYSICAL = PHYSICAL_PARAMETERS
 METRICS: tuple[str, ...] = ("me", "ae", "rms")
 
 
@@ -92,6 +80,9 @@ class CampaignSpec:
     encoder_cpr, noise_std_rad, delay_samples : sensor chain (8-bit PWM and ±12 V always on).
     robust : bool
         The robust MIT rule (the papers' law otherwise).
+    design : dict, optional
+        The designed IMRAC (a controller file's content) that ``imrac`` and ``pd`` run;
+        default: designed for the nominal models in each process (memoised).
     fail_chunks : tuple of int
         Chunks that raise on purpose (to test that a failing chunk is reported and the rest
         goes on).
@@ -114,6 +105,7 @@ class CampaignSpec:
     delay_samples: int = 1
     robust: bool = False
     fail_chunks: tuple[int, ...] = field(default=())
+    design: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if self.family not in ("amiri2023", "amiri2019"):
@@ -149,6 +141,13 @@ class CampaignSpec:
             raise CampaignError(f"seed must be a non-negative integer, got {self.seed!r}")
         if self.noise_std_rad < 0 or self.delay_samples < 0 or self.encoder_cpr < 0:
             raise CampaignError("noise, delay and encoder resolution must be >= 0")
+        if self.design is not None:
+            from ..experiments import ControllerSpec, SpecError
+
+            try:
+                ControllerSpec.from_dict(self.design)
+            except SpecError as exc:
+                raise CampaignError(f"design: {exc}") from None
 
     @property
     def n_chunks(self) -> int:
@@ -198,16 +197,7 @@ def perturbed_legs(spec: CampaignSpec, factors: FloatArray) -> list[LegParams]:
     """
     models = preset_family(spec.family)
     nominal = virtual_leg(models["hip"], models["knee"])
-    legs = []
-    for row in factors:
-        parts: dict[str, Any] = {}
-        for part in ("thigh", "shank", "hip_motor", "knee_motor"):
-            obj = getattr(nominal, part)
-            parts[part] = replace(obj, **{
-                f: getattr(obj, f) * row[k] for k, (pt, f) in enumerate(PHYSICAL) if pt == part
-            })  # fmt: skip
-        legs.append(replace(nominal, **parts))
-    return legs
+    return [scale_leg(nominal, row) for row in factors]
 
 
 def _experiment(spec: CampaignSpec) -> GaitExperiment:
@@ -218,9 +208,14 @@ def _experiment(spec: CampaignSpec) -> GaitExperiment:
 
         box = default_bounds("pd" if spec.family == "amiri2023" else "pid")
         kw["options"] = AdaptiveOptions.robust(box.lower, box.upper)
+    if spec.design is not None:
+        from ..experiments import ControllerSpec
+
+        kw["design"] = ControllerSpec.from_dict(spec.design)
     return GaitExperiment(
         family=spec.family, controllers=spec.controllers, dt=spec.dt, stride_s=spec.stride_s,
-        amplitude=spec.amplitude, duration_s=spec.duration_s, **kw,
+        amplitude=spec.amplitude, duration_s=spec.duration_s, encoder_cpr=spec.encoder_cpr,
+        noise_std_rad=spec.noise_std_rad, delay_samples=spec.delay_samples, **kw,
     )  # fmt: skip
 
 

@@ -12,6 +12,7 @@ from ._joint import (
     preset_family,
 )
 from ._leg import (
+    PHYSICAL_PARAMETERS,
     RK4_STEP_RATE,
     Exoskeleton,
     ExoskeletonStepper,
@@ -19,6 +20,7 @@ from ._leg import (
     LegParams,
     LegStepper,
     LockMode,
+    scale_leg,
     virtual_leg,
 )
 from ._physical import (
@@ -33,6 +35,7 @@ from ._physical import (
 )
 
 __all__ = [
+    "PHYSICAL_PARAMETERS",
     "PRESETS",
     "PRESET_SOURCES",
     "RK4_STEP_RATE",
@@ -60,6 +63,7 @@ __all__ = [
     "preset_family",
     "pwm_to_voltage",
     "rom_link_terms",
+    "scale_leg",
     "torque_channel",
     "virtual_leg",
     "voltage_to_pwm",

@@ -26,6 +26,7 @@ the first axis; the 2x2 mass matrix is inverted in closed form.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -46,12 +47,14 @@ from ._physical import (
 )
 
 __all__ = [
+    "PHYSICAL_PARAMETERS",
     "Exoskeleton",
     "ExoskeletonStepper",
     "LegModel",
     "LegParams",
     "LegStepper",
     "LockMode",
+    "scale_leg",
     "virtual_leg",
 ]
 
@@ -652,3 +655,47 @@ def virtual_leg(
             )
         )
     return LegParams(thigh=thigh, shank=shank, hip_motor=motors[0], knee_motor=motors[1], g=g)
+
+
+_LINK_FIELDS: tuple[str, ...] = ("mass_kg", "length_m", "com_m", "inertia_kgm2")
+_MOTOR_FIELDS: tuple[str, ...] = (
+    "resistance_ohm", "inductance_h", "torque_constant_nm_per_a", "gear_ratio",
+    "rotor_inertia_kgm2", "viscous_friction_nms_per_rad",
+)  # fmt: skip
+#: The physical parameters of a leg that enter its dynamics, as (part, field): every field of
+#: the links and motors of :class:`LegParams` except the shank's length (only its centre of
+#: mass and inertia enter), the back-EMF constants (0 in the virtual leg, the papers' form, so
+#: a factor would change nothing) and gravity (not a plant property).
+PHYSICAL_PARAMETERS: tuple[tuple[str, str], ...] = tuple(
+    [("thigh", f) for f in _LINK_FIELDS]
+    + [("shank", f) for f in _LINK_FIELDS if f != "length_m"]
+    + [(part, f) for part in ("hip_motor", "knee_motor") for f in _MOTOR_FIELDS]
+)
+
+
+def scale_leg(nominal: LegParams, factors: ArrayLike) -> LegParams:
+    """``nominal`` with each of :data:`PHYSICAL_PARAMETERS` multiplied by its factor.
+
+    Parameters
+    ----------
+    nominal : LegParams
+    factors : array_like (len(PHYSICAL_PARAMETERS),)
+
+    Examples
+    --------
+    >>> leg = virtual_leg("amiri2023:hip", "amiri2023:knee")
+    >>> f = np.ones(len(PHYSICAL_PARAMETERS)); f[0] = 1.1
+    >>> round(scale_leg(leg, f).thigh.mass_kg / leg.thigh.mass_kg, 12)
+    1.1
+    """
+    row = np.asarray(factors, dtype=float).reshape(-1)
+    if row.size != len(PHYSICAL_PARAMETERS):
+        raise PlantError(f"{len(PHYSICAL_PARAMETERS)} factors expected, got {row.size}")
+    parts: dict[str, object] = {}
+    for part in ("thigh", "shank", "hip_motor", "knee_motor"):
+        obj = getattr(nominal, part)
+        parts[part] = dataclasses.replace(obj, **{
+            f: getattr(obj, f) * float(row[k])
+            for k, (pt, f) in enumerate(PHYSICAL_PARAMETERS) if pt == part
+        })  # fmt: skip
+    return dataclasses.replace(nominal, **parts)  # type: ignore[arg-type]
