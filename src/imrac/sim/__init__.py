@@ -10,7 +10,14 @@ from ._closed_loop import (
 )
 from ._open_loop import simulate_open_loop
 from ._sampled import LinearJoints, LoopRecord, PlantStepper, ZOHPlant, simulate_loop
-from ._step import MAX_PROBED_DELAY, StepResponse, sampled_loop_poles, step_response
+from ._step import (
+    MAX_PROBED_DELAY,
+    SampledMargins,
+    StepResponse,
+    sampled_loop_margins,
+    sampled_loop_poles,
+    step_response,
+)
 
 __all__ = [
     "CRITERIA",
@@ -19,11 +26,13 @@ __all__ = [
     "LinearJoints",
     "LoopRecord",
     "PlantStepper",
+    "SampledMargins",
     "SimulationError",
     "StepResponse",
     "ZOHPlant",
     "closed_loop",
     "sample_times",
+    "sampled_loop_margins",
     "sampled_loop_poles",
     "simulate_loop",
     "simulate_open_loop",

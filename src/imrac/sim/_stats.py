@@ -61,9 +61,10 @@ def _stats_loop(
 ) -> tuple[FloatArray, NDArray[np.bool_]]:  # fmt: skip
     B = Ad.shape[0]
     K = ref.shape[0]
-    st = np.zeros((B, 3))
+    st = np.zeros((B, 4))
     diverged = np.zeros(B, dtype=np.bool_)
     buf = np.zeros((max(delay, 1), 1))
+    sat_v = 0.999 * v_max
     for b in range(B):
         buf[:] = 0.0
         Pb = P[b]  # one view per plant: a slice per period costs atomic reference counting
@@ -74,6 +75,7 @@ def _stats_loop(
         b0, b1, b2 = Bu[b, 0], Bu[b, 1], Bu[b, 2]
         x0 = x1 = x2 = 0.0
         me = sae = sse = 0.0
+        n_sat = 0.0
         for k in range(K):
             ok, me, sae, sse = _track(x0, ref[k], me, sae, sse, limit)
             if not ok:
@@ -84,12 +86,14 @@ def _stats_loop(
             if noise_std > 0.0:
                 y += rng.normal(0.0, noise_std)
             vv = actuate(controller_step(code, Pb, Sb, ref[k], y), v_max, pwm_full)
+            if abs(vv) >= sat_v:
+                n_sat += 1.0
             x0, x1, x2 = (
                 a00 * x0 + a01 * x1 + a02 * x2 + b0 * vv,
                 a10 * x0 + a11 * x1 + a12 * x2 + b1 * vv,
                 a20 * x0 + a21 * x1 + a22 * x2 + b2 * vv,
             )
-        st[b, 0], st[b, 1], st[b, 2] = me, sae, sse
+        st[b, 0], st[b, 1], st[b, 2], st[b, 3] = me, sae, sse, n_sat
     return st, diverged
 
 
@@ -104,9 +108,10 @@ def _leg_stats_loop(
     # (joint 0) and knee (joint 1) controllers in P0/S0 and P1/S1; ref (K, 2).
     B = consts.shape[0]
     K = ref.shape[0]
-    st = np.zeros((B, 2, 3))
+    st = np.zeros((B, 2, 4))
     diverged = np.zeros(B, dtype=np.bool_)
     buf = np.zeros((max(delay, 1), 2))
+    sat_v = 0.999 * v_max
     for b in range(B):
         buf[:] = 0.0
         c = consts[b]
@@ -114,6 +119,7 @@ def _leg_stats_loop(
         h = dt / steps[b]
         x0 = x1 = x2 = x3 = x4 = x5 = 0.0
         m0 = a0 = e0 = m1 = a1 = e1 = 0.0
+        n0 = n1 = 0.0
         for k in range(K):
             ok0, m0, a0, e0 = _track(x0, ref[k, 0], m0, a0, e0, limit)
             ok1, m1, a1, e1 = _track(x1, ref[k, 1], m1, a1, e1, limit)
@@ -129,16 +135,21 @@ def _leg_stats_loop(
                 y1 += rng.normal(0.0, noise_std)
             v0 = actuate(controller_step(codes[0], p0, s0, ref[k, 0], y0), v_max, pwm_full)
             v1 = actuate(controller_step(codes[1], p1, s1, ref[k, 1], y1), v_max, pwm_full)
+            if abs(v0) >= sat_v:
+                n0 += 1.0
+            if abs(v1) >= sat_v:
+                n1 += 1.0
             x0, x1, x2, x3, x4, x5 = leg_rk4_one(
                 x0, x1, x2, x3, x4, x5, v0, v1, 0.0, 0.0, c, 0, h, steps[b]
             )
-        st[b, 0, 0], st[b, 0, 1], st[b, 0, 2] = m0, a0, e0
-        st[b, 1, 0], st[b, 1, 1], st[b, 1, 2] = m1, a1, e1
+        st[b, 0, 0], st[b, 0, 1], st[b, 0, 2], st[b, 0, 3] = m0, a0, e0, n0
+        st[b, 1, 0], st[b, 1, 1], st[b, 1, 2], st[b, 1, 3] = m1, a1, e1, n1
     return st, diverged
 
 
 class TrackingStats(dict[str, Any]):
-    """``me``, ``ae``, ``rms`` (rad) and ``diverged`` per plant (NaN statistics if diverged)."""
+    """``me``, ``ae``, ``rms`` (rad), ``saturated`` (share of periods with the voltage at the
+    limit, counted until divergence) and ``diverged`` per plant (NaN statistics if diverged)."""
 
 
 def tracking_stats(
@@ -213,7 +224,7 @@ def _finish(sums: FloatArray, div: NDArray[np.bool_], K: int) -> TrackingStats:
     me, ae, rms = sums[..., 0].copy(), sums[..., 1] / K, np.sqrt(sums[..., 2] / K)
     for a in (me, ae, rms):
         a[div] = np.nan
-    return TrackingStats(me=me, ae=ae, rms=rms, diverged=div)
+    return TrackingStats(me=me, ae=ae, rms=rms, saturated=sums[..., 3] / K, diverged=div)
 
 
 def leg_tracking_stats(
@@ -252,7 +263,9 @@ def leg_tracking_stats(
     -------
     dict
         ``{"hip": TrackingStats, "knee": TrackingStats}``, arrays of shape (n_legs,); a leg
-        counts as diverged on both joints when either leaves ``diverged_rad``.
+        counts as diverged on both joints when either leaves ``diverged_rad``.  Each also
+        holds ``final_state``: the controller's kernel state rows (n_legs, n_state) at the
+        end of the walk (an adaptive law's gains come first).
 
     Examples
     --------
@@ -282,4 +295,7 @@ def leg_tracking_stats(
         rows[0][1], rows[0][2], rows[1][1], rows[1][2], ref, float(sensor.noise_std_rad), rng,
         *_chain_args(actuator, sensor), float(diverged_rad),
     )  # fmt: skip
-    return {j: _finish(sums[:, i], div, ref.shape[0]) for i, j in enumerate(("hip", "knee"))}
+    out = {j: _finish(sums[:, i], div, ref.shape[0]) for i, j in enumerate(("hip", "knee"))}
+    for i, j in enumerate(("hip", "knee")):
+        out[j]["final_state"] = rows[i][2]  # the kernel advanced the state rows in place
+    return out

@@ -25,7 +25,14 @@ if TYPE_CHECKING:  # pragma: no cover
 FloatArray = NDArray[np.float64]
 View = Literal["continuous", "sampled"]
 
-__all__ = ["MAX_PROBED_DELAY", "StepResponse", "sampled_loop_poles", "step_response"]
+__all__ = [
+    "MAX_PROBED_DELAY",
+    "SampledMargins",
+    "StepResponse",
+    "sampled_loop_margins",
+    "sampled_loop_poles",
+    "step_response",
+]
 
 # The loop map is a dense (6 + delay)^2 matrix per loop; a second of delay at 1 kHz is
 # already far beyond anything a joint loop survives.
@@ -154,6 +161,123 @@ def sampled_loop_poles(
     eig = np.linalg.eigvals(F).astype(np.complex128)
     order = np.argsort(-np.abs(eig), axis=-1, kind="stable")
     return np.take_along_axis(eig, order, axis=-1)
+
+
+@dataclass(frozen=True)
+class SampledMargins:
+    """Gain and phase margins of the linear sampled loop, broken at the plant input.
+
+    Attributes
+    ----------
+    gain_margin : ndarray (N,)
+        Smallest factor on the loop gain that reaches instability (``1/|L|`` where the phase
+        of ``L(e^{j w dt})`` crosses -180 deg); ``inf`` if it never crosses below Nyquist.
+    phase_margin_deg : ndarray (N,)
+        ``180 + angle L`` at the lowest-margin gain crossover (``|L| = 1``); ``inf`` if none.
+    crossover_rad_s : ndarray (N,)
+        Gain-crossover frequency of that phase margin (NaN if none).
+    """
+
+    gain_margin: FloatArray
+    phase_margin_deg: FloatArray
+    crossover_rad_s: FloatArray
+
+    @property
+    def gain_margin_db(self) -> FloatArray:
+        """``20 log10`` of :attr:`gain_margin`."""
+        with np.errstate(divide="ignore"):
+            return np.asarray(20.0 * np.log10(self.gain_margin))
+
+
+def _open_loop_maps(
+    plant: ZOHPlant, controller: PD | PID, delay_samples: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(A, B, C)`` of the sampled loop opened at the plant input ``v``: one period of the
+    same plant, sensor and ``controller.step`` code, probed on unit states (exact: linear)."""
+    ctrl = dataclasses.replace(controller, u_max=None)
+    n = max(plant.size, ctrl.batch_size)
+    shape = (n, 1)
+    sensor = SensorChain(delay_samples=delay_samples)
+    nz = 6 + delay_samples
+    A = np.zeros((n, nz, nz))
+    B = np.zeros((n, nz))
+    C = np.zeros((n, nz))
+    zero_ref = np.zeros(shape)
+    for i in range(nz + 1):
+        z = np.zeros((n, nz))
+        v = np.zeros(shape)
+        if i < nz:
+            z[:, i] = 1.0
+        else:
+            v[:] = 1.0
+        x = z[:, :3]
+        cs = PIDState(z[:, 3:4], z[:, 4:5], z[:, 5:6])
+        ss = SensorState(z[:, 6:].T[..., None].copy())
+        y, ss2 = sensor.measure(ss, plant.output(x))
+        u, cs2 = ctrl.step(cs, zero_ref, y)
+        col = np.zeros((n, nz))
+        col[:, :3] = plant.step(x, v)
+        col[:, 3:6] = _controller_state_vec(cs2)[:, 0, :]
+        if delay_samples:
+            col[:, 6:] = ss2.buffer[:, :, 0].T
+        if i < nz:
+            A[:, :, i] = col
+            C[:, i] = np.broadcast_to(u, shape)[:, 0]
+        else:
+            B[:] = col
+    no_int = np.asarray(ctrl.gains[1]) == 0.0
+    A[np.broadcast_to(no_int, (n,)), 3, 3] = 0.0
+    return A, B, C
+
+
+def sampled_loop_margins(
+    plant: ZOHPlant, controller: PD | PID, *, delay_samples: int = 0, n_freq: int = 4000
+) -> SampledMargins:
+    """Gain and phase margins of the linear sampled loop (ZOH plant, sensor delay, the
+    discrete controller with its derivative filter), from ``L(z) = -C (zI - A)^{-1} B`` on
+    a logarithmic grid from ``1e-3 / dt`` to Nyquist; crossings refined linearly.
+
+    Closing the loop of these maps gives exactly :func:`sampled_loop_poles`' loop matrix
+    ``A + B C`` (tested), so the margins describe the loop that runs.
+    """
+    if delay_samples > MAX_PROBED_DELAY:
+        raise SimulationError(f"delay of {delay_samples} samples is too long to analyse")
+    A, B, C = _open_loop_maps(plant, controller, delay_samples)
+    dt = plant.dt
+    w = np.geomspace(1e-3 / dt, np.pi / dt * (1 - 1e-9), n_freq)
+    z = np.exp(1j * w * dt)
+    n, nz, _ = A.shape
+    eye = np.eye(nz)
+    M = z[None, :, None, None] * eye - A[:, None, :, :]
+    X = np.linalg.solve(M, np.broadcast_to(B[:, None, :, None], (n, w.size, nz, 1)))[..., 0]
+    L = -np.einsum("nk,nwk->nw", C.astype(complex), X)
+    mag = np.abs(L)
+    ph = np.unwrap(np.angle(L), axis=1)
+    gm = np.full(n, np.inf)
+    pm = np.full(n, np.inf)
+    wc = np.full(n, np.nan)
+    for i in range(n):
+        # Phase crossings of -180 deg (mod 360): where (phase + 180) / 360 crosses an integer.
+        k = (ph[i] + np.pi) / (2 * np.pi)
+        fl = np.floor(k)
+        idx = np.nonzero(fl[1:] != fl[:-1])[0]
+        for j in idx:
+            level = max(fl[j], fl[j + 1])
+            t = (level - k[j]) / (k[j + 1] - k[j])
+            m = mag[i, j] + t * (mag[i, j + 1] - mag[i, j])
+            if m > 0:
+                gm[i] = min(gm[i], 1.0 / m)
+        lm = np.log(np.maximum(mag[i], 1e-300))
+        idx = np.nonzero(np.sign(lm[1:]) != np.sign(lm[:-1]))[0]
+        for j in idx:
+            t = -lm[j] / (lm[j + 1] - lm[j])
+            p = ph[i, j] + t * (ph[i, j + 1] - ph[i, j])
+            margin = np.degrees((p + np.pi) % (2 * np.pi))
+            margin = margin - 360.0 if margin > 180.0 else margin
+            if margin < pm[i]:
+                pm[i] = margin
+                wc[i] = w[j] + t * (w[j + 1] - w[j])
+    return SampledMargins(gm, pm, wc)
 
 
 def step_response(
