@@ -1,23 +1,55 @@
-"""The papers' experiments on the virtual exoskeleton (orchestration of the numerics, no I/O)."""
+"""The papers' experiments on the virtual exoskeleton, the controller specification, its
+design for the loop that runs and the session plan (orchestration of the numerics, no I/O)."""
 
+from ._design import (
+    DESIGN_METHODS,
+    DesignResult,
+    DesignSettings,
+    closed_loop_model,
+    design_controller,
+    fixed_gains,
+)
 from ._gait import (
     CONTROLLERS,
     PAPER_INITIAL_GAINS,
     ExperimentError,
     GaitExperiment,
     GaitResult,
+    controller_spec,
+    design_settings,
+    designed_spec,
     joint_controllers,
     parse_controllers,
     run_gait_experiment,
 )
+from ._plan import Exercise, SessionPlan, plan_session
+from ._spec import LAWS, SPEC_VERSION, ControllerSpec, JointSpec, SpecError, models_digest
 
 __all__ = [
     "CONTROLLERS",
+    "DESIGN_METHODS",
+    "LAWS",
     "PAPER_INITIAL_GAINS",
+    "SPEC_VERSION",
+    "ControllerSpec",
+    "DesignResult",
+    "DesignSettings",
+    "Exercise",
     "ExperimentError",
     "GaitExperiment",
     "GaitResult",
+    "JointSpec",
+    "SessionPlan",
+    "SpecError",
+    "closed_loop_model",
+    "controller_spec",
+    "design_controller",
+    "design_settings",
+    "designed_spec",
+    "fixed_gains",
     "joint_controllers",
+    "models_digest",
     "parse_controllers",
+    "plan_session",
     "run_gait_experiment",
 ]

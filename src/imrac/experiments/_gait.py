@@ -3,15 +3,22 @@
 One leg (the papers' exoskeleton is symmetric; the 2023 paper controls one leg), hip and knee,
 tracking a walking reference, for each requested controller:
 
-``mrac``      adaptive, gains from zero;
-``imrac-zn``  adaptive, gains initialised by Ziegler-Nichols;
-``imrac``     adaptive, gains initialised by the optimiser (2023) / Z-N (2019);
-``pd``        fixed PD with the IMRAC initial gains (2023) or the Z-N PD mapping (2019);
-``pid``       fixed Z-N PID.
+``mrac``         adaptive, gains from zero;
+``imrac-zn``     adaptive, gains initialised by Ziegler-Nichols;
+``imrac``        adaptive, initialised *for the loop that runs*: gains, reference model and
+                 adaptation rates from :func:`~imrac.experiments.design_controller` for the
+                 models in use (``GaitExperiment.design``, or designed on the fly and
+                 memoised);
+``imrac-paper``  adaptive, initialised with the papers' printed gains (2023: PSO hip, GA
+                 knee; 2019: Table 2) — what ``imrac reproduce`` compares with the papers;
+``pd``           the designed gains of ``imrac`` held fixed;
+``pid``          fixed Z-N PID.
 
-The adaptive law follows the plant family: ``amiri2023`` uses the 2023 PD law (eqs 13-25)
-with the ``H0 G`` reference model (eq 19); ``amiri2019`` the 2019 MIT-rule PID (eqs 33-48)
-with the closed-loop reference model (eq 34).
+Every name is a :class:`~imrac.experiments.ControllerSpec` (:func:`controller_spec`); the
+loops are built from specs only.  For ``mrac``, ``imrac-zn`` and ``imrac-paper`` the
+adaptive law follows the plant family: ``amiri2023`` uses the 2023 PD law (eqs 13-25) with
+the ``H0 G`` reference model (eq 19); ``amiri2019`` the 2019 MIT-rule PID (eqs 33-48) with
+the closed-loop reference model (eq 34).
 """
 
 from __future__ import annotations
@@ -23,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..adaptive._analysis import FrozenGainAnalysis, frozen_gain_analysis
-from ..adaptive._mit import MITPD2023, MITPID2019, AdaptiveOptions
+from ..adaptive._mit import AdaptiveOptions
 from ..adaptive._reference import (
     AdaptiveError,
     ReferenceModel,
@@ -31,7 +38,6 @@ from ..adaptive._reference import (
     reference_model_2023,
 )
 from ..control._joints import PerJoint
-from ..control._pid import PD, PID
 from ..metrics._json import json_value
 from ..plants._chain import ActuatorChain, SensorChain
 from ..plants._joint import JointModel, preset_family
@@ -41,19 +47,26 @@ from ..stability._margins import ultimate_gain
 from ..trajectories import Trajectory, gait_reference
 from ..tuning._paper import paper_gains
 from ..tuning._zn import zn_pd_gains, zn_pid_gains
+from ._design import DesignSettings, design_controller, fixed_gains
+from ._spec import ControllerSpec, JointSpec, SpecError
 
 FloatArray = NDArray[np.float64]
 Truth = Literal["linear", "nonlinear"]
-CONTROLLERS: tuple[str, ...] = ("mrac", "imrac-zn", "imrac", "pd", "pid")
+CONTROLLERS: tuple[str, ...] = ("mrac", "imrac-zn", "imrac", "imrac-paper", "pd", "pid")
+ADAPTIVE: tuple[str, ...] = ("mrac", "imrac-zn", "imrac", "imrac-paper")
 JOINTS: tuple[str, str] = ("hip", "knee")
 V_MAX = 12.0  # the papers' supply: the actuator chain's saturation
 
 __all__ = [
+    "ADAPTIVE",
     "CONTROLLERS",
     "PAPER_INITIAL_GAINS",
     "ExperimentError",
     "GaitExperiment",
     "GaitResult",
+    "controller_spec",
+    "design_settings",
+    "designed_spec",
     "joint_controllers",
     "parse_controllers",
     "run_gait_experiment",
@@ -100,9 +113,14 @@ class GaitExperiment:
         Default: normal walking (Schwartz 2008, "Free"), ``stride_s``, ``amplitude``,
         ``duration_s``, one-stride start-up ramp.
     initial_gains : dict, optional
-        ``{"hip": (...), "knee": (...)}`` for IMRAC (default: the papers' printed gains).
+        ``{"hip": (...), "knee": (...)}`` for ``imrac-paper`` (default: the papers' printed
+        gains).
     rates : dict, optional
-        Adaptation gains per joint (default :data:`DEFAULT_RATES`; must be >= 0).
+        Adaptation gains per joint of ``mrac``, ``imrac-zn`` and ``imrac-paper`` (default
+        :data:`DEFAULT_RATES`; must be >= 0).  ``imrac`` carries its designed rates.
+    design : ControllerSpec, optional
+        The designed IMRAC (``imrac design``, a controller file) for ``imrac`` and ``pd``;
+        default: designed on the fly for these models and settings (memoised).
     options : AdaptiveOptions
         Robust modifications (off by default, as in the papers).
     reference_model : "2019", "2023" or (num, den), optional
@@ -139,6 +157,7 @@ class GaitExperiment:
     disturbance_nm: float = 0.5
     seed: int = 0
     models: dict[str, JointModel] | None = None
+    design: ControllerSpec | None = None
 
     def joint_models(self) -> dict[str, JointModel]:
         """``{"hip", "knee"}`` models: the family's presets unless ``models`` replaces one or
@@ -171,6 +190,18 @@ class GaitExperiment:
         for key, m in (self.models or {}).items():
             if key not in JOINTS or not isinstance(m, JointModel):
                 raise ExperimentError(f"models: expected hip/knee JointModels, got {key!r}")
+        if self.design is not None:
+            if not isinstance(self.design, ControllerSpec):
+                raise ExperimentError("design must be a ControllerSpec")
+            if abs(self.design.dt - self.dt) > 1e-12:
+                raise ExperimentError(
+                    f"the controller was designed for {self.design.rate_hz:g} Hz, the loop "
+                    f"runs at {1 / self.dt:g} Hz"
+                )
+            try:
+                self.design.check_models(self.joint_models())
+            except SpecError as exc:
+                raise ExperimentError(str(exc)) from None
         if isinstance(self.reference_model, str):
             if self.reference_model not in ("2019", "2023"):
                 raise ExperimentError(
@@ -270,46 +301,43 @@ def _ultimate(model: JointModel) -> tuple[float, float]:
     return float(ku), float(tu)
 
 
-def _joint_controller(
-    name: str,
-    family: str,
-    model: JointModel,
-    init: tuple[float, ...],
-    rates: tuple[float, ...],
-    cfg: GaitExperiment,
-) -> tuple[Any, dict[str, float], str]:
-    """Controller for one joint, its initial gains and the law's gain layout."""
+def _paper_style(name: str, cfg: GaitExperiment, j: str, model: JointModel) -> JointSpec:
+    """One joint of ``mrac``, ``imrac-zn`` or ``imrac-paper`` (the papers' construction)."""
     ku, tu = _ultimate(model)
     dt = cfg.dt
-    if family == "amiri2023":
+    rates = tuple((cfg.rates or {}).get(j, DEFAULT_RATES[cfg.family]))
+    if cfg.family == "amiri2023":
+        names: tuple[str, ...] = ("K", "Lambda")
         zn = zn_pd_gains(ku, tu)
-        start = {
-            "mrac": (0.0, 0.0),
-            "imrac-zn": (zn["K"], zn["Lambda"]),
-            "imrac": init,
-        }
-        if name in start:
-            ref = _user_model(cfg, model) or reference_model_2023(model, dt=dt)
-            g0 = start[name]
-            ctrl = MITPD2023(ref, np.array(g0), np.array(rates), dt=dt, options=cfg.options)
-            return ctrl, {"K": float(g0[0]), "Lambda": float(g0[1])}, "pd"
-        if name == "pd":
-            return PD(init[0], init[1], dt=dt), {"K": init[0], "Lambda": init[1]}, "pd"
-        pid = zn_pid_gains(ku, tu)
-        return PID(pid["Kp"], pid["Ki"], pid["Kd"], dt=dt), pid, "pid"
-    # 2019: the PID law; its Z-N gains are the IMRAC initialisation.
-    if name in ("mrac", "imrac-zn", "imrac"):
+        inits = cfg.initial_gains or PAPER_INITIAL_GAINS[cfg.family]
+        start = {"mrac": (0.0, 0.0), "imrac-zn": (zn["K"], zn["Lambda"]),
+                 "imrac-paper": tuple(inits[j])}  # fmt: skip
+        g0 = start[name]
+        ref = _user_model(cfg, model) or reference_model_2023(model, dt=dt)
+    else:
+        names = ("Kp", "Ki", "Kd")
+        inits = cfg.initial_gains or PAPER_INITIAL_GAINS[cfg.family]
+        init = tuple(inits[j])
         ref = _user_model(cfg, model) or reference_model_2019(model, *init, dt=dt)
+        # 2019: the printed gains are the Z-N ones (Table 2), so IMRAC-ZN starts from them.
         g0 = (0.0, 0.0, 0.0) if name == "mrac" else init
-        ctrl19 = MITPID2019(
-            ref, np.array(g0), np.array(rates), dt=dt, options=cfg.options, plant=model
-        )
-        return ctrl19, dict(zip(("Kp", "Ki", "Kd"), map(float, g0), strict=True)), "pid"
-    if name == "pd":
-        zn = zn_pd_gains(ku, tu)
-        return PD(zn["K"], zn["Lambda"], dt=dt), zn, "pd"
-    kp, ki, kd = (float(v) for v in init)
-    return PID(kp, ki, kd, dt=dt), {"Kp": kp, "Ki": ki, "Kd": kd}, "pid"
+    if len(g0) != len(names):
+        raise ExperimentError(f"{j}: {len(names)} initial gains expected, got {len(g0)}")
+    lower, upper = cfg.options.lower, cfg.options.upper
+
+    def box(v: Any) -> dict[str, float] | None:
+        if v is None:
+            return None
+        arr = np.broadcast_to(np.asarray(v, dtype=float), (len(names),))
+        return dict(zip(names, map(float, arr), strict=True))
+
+    return JointSpec(
+        gains=dict(zip(names, map(float, g0), strict=True)),
+        rates=dict(zip(names, map(float, rates), strict=True)),
+        reference_num=tuple(map(float, ref.filter.num)),
+        reference_den=tuple(map(float, ref.filter.den)),
+        lower=box(lower), upper=box(upper),
+    )  # fmt: skip
 
 
 def _user_model(cfg: GaitExperiment, model: JointModel) -> ReferenceModel | None:
@@ -325,6 +353,79 @@ def _user_model(cfg: GaitExperiment, model: JointModel) -> ReferenceModel | None
         raise ExperimentError(f"unknown reference model {cfg.reference_model!r}")
     num, den = cfg.reference_model
     return ReferenceModel(np.asarray(num, dtype=float), np.asarray(den, dtype=float), cfg.dt)
+
+
+_DESIGNS: dict[tuple[Any, ...], ControllerSpec] = {}
+
+
+def design_settings(cfg: GaitExperiment) -> DesignSettings:
+    """The design settings ``imrac`` uses for an experiment's loop (its rate, walk and
+    sensor chain)."""
+    return DesignSettings(
+        law="pd" if cfg.family == "amiri2023" else "pid", rate_hz=1.0 / cfg.dt,
+        stride_s=cfg.stride_s, amplitude=max(0.05, min(cfg.amplitude, 1.5)),
+        encoder_cpr=cfg.encoder_cpr, noise_std_rad=cfg.noise_std_rad,
+        delay_samples=cfg.delay_samples,
+    )  # fmt: skip
+
+
+def designed_spec(cfg: GaitExperiment) -> ControllerSpec:
+    """``cfg.design``, or the design for ``cfg``'s models and loop, computed once per process
+    and key (models, :func:`design_settings`)."""
+    if cfg.design is not None:
+        return cfg.design
+    from .. import __version__
+
+    models = cfg.joint_models()
+    settings = design_settings(cfg)
+    key = (tuple((m.b, m.a1, m.a2, m.a3, m.a4) for m in (models["hip"], models["knee"])),
+           repr(settings))  # fmt: skip
+    if key not in _DESIGNS:
+        _DESIGNS[key] = design_controller(models, settings, version=__version__).spec
+    return _DESIGNS[key]
+
+
+def controller_spec(cfg: GaitExperiment, name: str) -> ControllerSpec:
+    """The :class:`ControllerSpec` that controller ``name`` means under ``cfg``.
+
+    Examples
+    --------
+    >>> controller_spec(GaitExperiment(), "imrac-paper").joints["hip"].gains
+    {'K': 5.3422, 'Lambda': 19.9215}
+    """
+    if name not in CONTROLLERS:
+        raise ExperimentError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+    models = cfg.joint_models()
+    coefs = {j: (m.b, m.a1, m.a2, m.a3, m.a4) for j, m in models.items()}
+    rate = 1.0 / cfg.dt
+    try:
+        if name == "imrac":
+            return designed_spec(cfg).replace(name="imrac")
+        if name == "pd":
+            return fixed_gains(designed_spec(cfg), "pd")
+        if name == "pid":
+            joints = {}
+            for j in JOINTS:
+                ku, tu = _ultimate(models[j])
+                joints[j] = JointSpec(zn_pid_gains(ku, tu))
+            return ControllerSpec("pid", rate, joints, coefs, name="pid",
+                                  provenance={"method": "Ziegler-Nichols (2019)"})  # fmt: skip
+        law = "mit-pd-2023" if cfg.family == "amiri2023" else "mit-pid-2019"
+        joints = {j: _paper_style(name, cfg, j, models[j]) for j in JOINTS}
+        o = cfg.options
+        opts = {
+            "normalised": o.normalised,
+            "nu": o.nu,
+            "leakage": o.leakage,
+            "dead_zone": o.dead_zone,
+            "freeze_on_saturation": o.freeze_on_saturation,
+        }
+        source = {"mrac": "zero", "imrac-zn": "Ziegler-Nichols",
+                  "imrac-paper": "the papers' printed gains"}[name]  # fmt: skip
+        return ControllerSpec(law, rate, joints, coefs, options=opts, name=name,
+                              provenance={"method": f"initial gains: {source}"})  # fmt: skip
+    except (SpecError, AdaptiveError) as exc:
+        raise ExperimentError(f"{name}: {exc}") from None
 
 
 def _disturbance(cfg: GaitExperiment, n: int) -> FloatArray | None:
@@ -345,10 +446,8 @@ def _disturbance(cfg: GaitExperiment, n: int) -> FloatArray | None:
 def joint_controllers(
     cfg: GaitExperiment, name: str
 ) -> tuple[list[Any], dict[str, dict[str, float]], list[str]]:
-    """The controllers ``name`` uses on the hip and the knee under the settings ``cfg``.
-
-    The same objects drive the simulated walk (:func:`run_gait_experiment`) and the real-time
-    loop (:mod:`imrac.runtime`); their state is explicit, so one object serves both legs.
+    """The controllers ``name`` uses on the hip and the knee under the settings ``cfg``
+    (built from :func:`controller_spec`).
 
     Returns
     -------
@@ -361,32 +460,15 @@ def joint_controllers(
 
     Examples
     --------
-    >>> ctrls, gains, kinds = joint_controllers(GaitExperiment(), "imrac")
+    >>> ctrls, gains, kinds = joint_controllers(GaitExperiment(), "imrac-zn")
     >>> kinds, sorted(gains["hip"])
     (['pd', 'pd'], ['K', 'Lambda'])
     """
-    if name not in CONTROLLERS:
-        raise ExperimentError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
-    models = cfg.joint_models()
-    inits = cfg.initial_gains or PAPER_INITIAL_GAINS[cfg.family]
-    rates = cfg.rates or {j: DEFAULT_RATES[cfg.family] for j in JOINTS}
-    for j in JOINTS:
-        if j not in inits or j not in rates:
-            raise ExperimentError(f"initial gains and rates are needed for the {j}")
-    parts: list[Any] = []
-    kinds: list[str] = []
-    used: dict[str, dict[str, float]] = {}
-    for j in JOINTS:
-        try:
-            c, g0, kind = _joint_controller(
-                name, cfg.family, models[j], tuple(inits[j]), tuple(rates[j]), cfg
-            )
-        except AdaptiveError as exc:
-            raise ExperimentError(f"{name}, {j}: {exc}") from None
-        parts.append(c)
-        kinds.append(kind)
-        used[j] = g0
-    return parts, used, kinds
+    spec = controller_spec(cfg, name)
+    try:
+        return spec.controllers(), spec.initial_gains(), [spec.kind, spec.kind]
+    except SpecError as exc:
+        raise ExperimentError(f"{name}: {exc}") from None
 
 
 def run_gait_experiment(cfg: GaitExperiment | None = None) -> GaitResult:
@@ -452,7 +534,7 @@ def run_gait_experiment(cfg: GaitExperiment | None = None) -> GaitResult:
         }
         if not bool(np.all(tm.stable)):
             diverged.append(name)
-        if name in ("mrac", "imrac-zn", "imrac"):
+        if name in ADAPTIVE:
             frozen[name] = {}
             for i, j in enumerate(JOINTS):
                 names = ("K", "Lambda") if kinds[i] == "pd" else ("Kp", "Ki", "Kd")
