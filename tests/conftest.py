@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import numpy as np
 import pytest
 
 from imrac.plants import PRESETS, JointModel
+
+# One design cache for the whole run, shared with the CLI subprocesses the tests start: the
+# designed IMRAC of a (models, loop) pair is computed once per run, not once per command,
+# and never read from (or written to) the developer's own ~/.cache.
+os.environ["IMRAC_CACHE_DIR"] = tempfile.mkdtemp(prefix="imrac-test-cache-")
 
 
 @pytest.fixture(params=sorted(PRESETS))

@@ -22,12 +22,13 @@ import numpy as np
 from .adaptive import AdaptiveError
 from .cli_args import number_arg
 from .cli_campaign import CampaignUsageError, add_campaign_parser
+from .cli_design import DesignUsageError, add_design_parser
 from .cli_experiment import ExperimentUsageError, add_experiment_parser
 from .cli_identify import IdentifyUsageError, add_identify_parsers
 from .cli_runtime import RuntimeUsageError, add_runtime_parsers
 from .cli_web import WebUsageError, add_web_parsers
 from .control import CONTROLLER_GAINS, ControllerError, make_controller, parse_gains
-from .experiments import ExperimentError
+from .experiments import ExperimentError, SpecError
 from .metrics._json import json_value
 from .plants import (
     PRESET_SOURCES,
@@ -469,6 +470,7 @@ def build_parser() -> argparse.ArgumentParser:
     sr.add_argument("--json", action="store_true", help="print tables.json content")
     sr.set_defaults(func=_cmd_reproduce)
 
+    add_design_parser(sub)
     add_experiment_parser(sub, _cmd_experiment)
     add_runtime_parsers(sub)
     add_identify_parsers(sub)
@@ -494,6 +496,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         SimulationError,
         TuningError,
         ExperimentUsageError,
+        DesignUsageError,
+        SpecError,
         RuntimeUsageError,
         IdentifyUsageError,
         CampaignUsageError,

@@ -27,13 +27,27 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     except ExperimentError as exc:
         raise CampaignUsageError(str(exc)) from None
     fail = tuple(int(x) for x in args.fail_chunk) if args.fail_chunk else ()
+    design = None
+    if args.controller_file is not None or {"imrac", "pd"} & set(controllers):
+        # Designed on the nominal models once, here; every chunk runs the same controller.
+        from .cli_design import DesignUsageError, with_design
+        from .experiments import GaitExperiment
+
+        try:
+            cfg = with_design(GaitExperiment(
+                family=args.plant, controllers=controllers, duration_s=args.duration,
+                delay_samples=args.delay_samples, noise_std_rad=args.noise_std_rad,
+            ), args.controller_file)  # fmt: skip
+        except (DesignUsageError, ExperimentError) as exc:
+            raise CampaignUsageError(str(exc)) from None
+        design = None if cfg.design is None else cfg.design.to_dict()
     try:
         spec = CampaignSpec(
             family=args.plant, n_plants=args.n_plants, perturb=args.perturb,
             distribution=args.distribution, target=args.perturb_target, controllers=controllers,
             duration_s=args.duration, chunk=args.chunk, seed=args.seed,
             noise_std_rad=args.noise_std_rad, delay_samples=args.delay_samples,
-            robust=args.robust, fail_chunks=fail,
+            robust=args.robust, fail_chunks=fail, design=design,
         )  # fmt: skip
     except CampaignError as exc:
         raise CampaignUsageError(str(exc)) from None
@@ -84,6 +98,7 @@ def add_campaign_parser(sub: Any) -> None:
         "link and motor parameter of the virtual leg, simulated through the nonlinear model",
     )  # fmt: skip
     c.add_argument("--controllers", default="mrac,imrac-zn,imrac")
+    c.add_argument("--controller-file", help="the designed IMRAC (imrac design) for imrac/pd")
     c.add_argument("--duration", type=number_arg("--duration"), default=78.0, help="s of walking")
     c.add_argument("--executor", default="local", help="local | dask-local | dask://HOST:PORT")
     c.add_argument("--chunk", type=int, default=500, help="plants per chunk")

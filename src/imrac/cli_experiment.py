@@ -86,6 +86,7 @@ def add_experiment_parser(sub: Any, handler: Any) -> None:
         help="adaptive controllers' reference model: 2019, 2023 or NUM/DEN (e.g. 100/1,20,100)",
     )  # fmt: skip
     g.add_argument("--robust", action="store_true", help="robust MIT rule (beyond the papers)")
+    g.add_argument("--controller-file", help="the designed IMRAC (imrac design) for imrac/pd")
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--json", action="store_true", help="print one JSON object")
     g.add_argument("--out", help="directory for stats.json and the figures")
@@ -183,6 +184,12 @@ def run_from_args(args: argparse.Namespace) -> int:
         cfg = build_config(args)
     except (TrajectoryError, AdaptiveError) as exc:
         raise ExperimentUsageError(str(exc)) from None
+    from .cli_design import DesignUsageError, with_design
+
+    try:
+        cfg = with_design(cfg, args.controller_file)
+    except DesignUsageError as exc:
+        raise ExperimentUsageError(str(exc)) from None
     result = run_gait_experiment(cfg)
     if args.out is not None:
         write_gait_outputs(result, Path(args.out))
@@ -191,14 +198,14 @@ def run_from_args(args: argparse.Namespace) -> int:
         print(json.dumps(json_value(summary), indent=2))
         return 0
     print(f"{cfg.family} walking, {cfg.truth} truth, {cfg.duration_s:g} s at 1 kHz")
-    print(f"{'controller':<10} {'joint':<5} {'ME':>8} {'AE':>8} {'RMS':>8}   (rad)")
+    print(f"{'controller':<12} {'joint':<5} {'ME':>8} {'AE':>8} {'RMS':>8}   (rad)")
     for c, joints in result.stats.items():
         for j, s in joints.items():
             cells = [
                 "     —  " if s[k] is None or not math.isfinite(s[k]) else f"{s[k]:8.4f}"
                 for k in ("me", "ae", "rms")
             ]
-            print(f"{c:<10} {j:<5} {' '.join(cells)}")
+            print(f"{c:<12} {j:<5} {' '.join(cells)}")
     print(f"max |voltage| {result.max_abs_voltage_v:.2f} V; diverged: {result.diverged or 'none'}")
     if args.out is not None:
         print(f"wrote {args.out}/stats.json and figures")

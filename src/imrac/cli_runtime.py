@@ -20,8 +20,6 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-import numpy as np
-
 from .cli_args import number_arg
 from .metrics._json import json_value
 
@@ -83,12 +81,18 @@ def _gains(text: str, n: int) -> dict[str, tuple[float, ...]]:
 
 def _build_run(args: argparse.Namespace) -> dict[str, Any]:
     """Everything the run needs, validated, before any device is opened."""
-    from .control import PerJoint
-    from .experiments import CONTROLLERS, ExperimentError, GaitExperiment, joint_controllers
-    from .experiments._gait import PAPER_INITIAL_GAINS
+    from .experiments import (
+        CONTROLLERS,
+        PAPER_INITIAL_GAINS,
+        Exercise,
+        ExperimentError,
+        GaitExperiment,
+        controller_spec,
+        plan_session,
+    )
     from .hw.device import DeviceSpecError, parse_device_spec
     from .runtime.safety import SafetyConfig
-    from .trajectories import TrajectoryError, gait_reference, load_trajectory_csv
+    from .trajectories import TrajectoryError
 
     try:
         kind, opts = parse_device_spec(args.device)
@@ -111,6 +115,11 @@ def _build_run(args: argparse.Namespace) -> dict[str, Any]:
     if round(duration / dt) > 24 * 3600 * args.rate:
         raise RuntimeUsageError("--duration longer than 24 h")
     n_gains = len(PAPER_INITIAL_GAINS[family]["hip"])
+    if args.gains and args.controller != "imrac-paper":
+        raise RuntimeUsageError(
+            f"--gains sets the initial gains of imrac-paper; {args.controller} has its own "
+            "(imrac: its design, --controller-file; imrac-zn: Ziegler-Nichols; mrac: zero)"
+        )
     init = _gains(args.gains, n_gains) if args.gains else None
     kw: dict[str, Any] = {}
     if not args.plain_mit:
@@ -135,41 +144,38 @@ def _build_run(args: argparse.Namespace) -> dict[str, Any]:
             family=family, controllers=(args.controller,), dt=dt, stride_s=args.stride,
             amplitude=args.amplitude, duration_s=duration, initial_gains=init, **kw,
         )  # fmt: skip
-        ctrls, used, _ = joint_controllers(cfg, args.controller)
     except ExperimentError as exc:
         raise RuntimeUsageError(str(exc)) from None
     safety_cfg = SafetyConfig(
         max_speed_rad_s=args.max_speed, watchdog_s=args.link_timeout_ms * 1e-3
     )
+    exercise_kw: dict[str, Any] = {}
+    if args.trajectory != "gait":
+        path = Path(args.trajectory)
+        if not path.is_file():
+            raise RuntimeUsageError(
+                f"--trajectory must be 'gait' or a CSV file; {path} is not a readable file"
+            )
+        try:
+            exercise_kw = {"csv_text": path.read_text(encoding="utf-8-sig"), "csv_name": path.name}
+        except (OSError, UnicodeDecodeError) as exc:
+            raise RuntimeUsageError(f"cannot read --trajectory {path}: {exc}") from None
+    exercise = Exercise(duration_s=duration, stride_s=args.stride, amplitude=args.amplitude,
+                        limits=safety_cfg.limits, **exercise_kw)  # fmt: skip
+    from .cli_design import DesignUsageError, with_design
+
     try:
-        if args.trajectory == "gait":
-            left = gait_reference(
-                stride_s=args.stride, amplitude=args.amplitude, duration_s=duration, dt=dt,
-                limits=safety_cfg.limits,
-            )  # fmt: skip
-            # The other leg walks half a stride apart.
-            right = gait_reference(
-                stride_s=args.stride, amplitude=args.amplitude, duration_s=duration, dt=dt,
-                phase_s=args.stride / 2, limits=safety_cfg.limits,
-            )  # fmt: skip
-            description = left.description + "; right leg half a stride later"
-        else:
-            path = Path(args.trajectory)
-            if not path.is_file():
-                raise RuntimeUsageError(
-                    f"--trajectory must be 'gait' or a CSV file; {path} is not a readable file"
-                )
-            try:
-                text = path.read_text(encoding="utf-8-sig")
-            except (OSError, UnicodeDecodeError) as exc:
-                raise RuntimeUsageError(f"cannot read --trajectory {path}: {exc}") from None
-            left = load_trajectory_csv(text, dt=dt, duration_s=duration, ramp_s=args.stride,
-                                       limits=safety_cfg.limits)  # fmt: skip
-            right = left
-            description = f"{path.name} (both legs), start-up ramp {args.stride:g} s"
-    except TrajectoryError as exc:
+        if args.controller_file is not None and args.controller != "imrac":
+            raise RuntimeUsageError(
+                "--controller-file is the designed IMRAC: use --controller imrac"
+            )
+        cfg = with_design(cfg, args.controller_file)
+        spec = controller_spec(cfg, args.controller)
+        plan = plan_session(spec, exercise)
+    except DesignUsageError as exc:
         raise RuntimeUsageError(str(exc)) from None
-    ref = np.column_stack([left.angles_rad, right.angles_rad])
+    except (ExperimentError, TrajectoryError) as exc:
+        raise RuntimeUsageError(str(exc)) from None
     if args.record is not None:
         rec = str(args.record)
         if "://" not in rec:
@@ -181,12 +187,13 @@ def _build_run(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "kind": kind,
         "family": family,
-        "controller": PerJoint([ctrls[0], ctrls[1], ctrls[0], ctrls[1]]),
-        "initial_gains": used,
-        "reference": ref,
-        "trajectory": description,
+        "controller": plan.controller,
+        "initial_gains": plan.initial_gains,
+        "reference": plan.reference,
+        "trajectory": plan.description,
         "safety": safety_cfg,
         "models": models,
+        "spec": spec,
     }
 
 
@@ -426,7 +433,12 @@ def add_runtime_parsers(sub: Any) -> None:
     r.add_argument("--stride", type=number_arg("--stride", 0), default=2.5, help="stride period, s")
     r.add_argument("--amplitude", type=number_arg("--amplitude", 0, 1.5, strict=False), default=0.5,
                    help="share of the normal range of motion")  # fmt: skip
-    r.add_argument("--gains", help="initial gains, e.g. hip=5.34,19.9;knee=2.77,8.92")
+    r.add_argument(
+        "--gains", help="initial gains of imrac-paper, e.g. hip=5.34,19.9;knee=2.77,8.92"
+    )
+    r.add_argument(
+        "--controller-file", help="controller file from imrac design (--controller imrac)"
+    )
     r.add_argument("--hip-model", help="hip model instead of the family's: preset, b,a1..a4, file:")
     r.add_argument("--knee-model", help="knee model instead of the family's (as --hip-model)")
     r.add_argument("--counts-per-rev", type=int, default=8192, help="encoder counts per rev")

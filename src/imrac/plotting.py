@@ -11,12 +11,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .experiments import GaitResult
+    from .experiments import DesignResult, GaitResult
     from .sim import StepResponse
     from .tuning import TuningResult
 
 __all__ = [
     "close_figure",
+    "design_figure",
     "gait_figures",
     "gait_tracking_figure",
     "new_figure",
@@ -115,6 +116,34 @@ def tuning_figure(result: TuningResult, response: StepResponse) -> Any:
     a1.set_title(f"{result.method.upper()} convergence ({result.criterion.upper()})")
     gains = ", ".join(f"{k}={v:.4g}" for k, v in result.gains.items())
     plot_step(response, a2, labels=[f"{result.controller.upper()} {gains}"])
+    fig.tight_layout()
+    return fig
+
+
+def design_figure(result: DesignResult, walk: GaitResult) -> Any:
+    """``imrac design --plot``: the search's convergence, the adaptation-rate grid, and the
+    designed IMRAC walking (hip and knee, desired vs measured)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7))
+    plot_history(axes[0, 0], result.history, result.spec.provenance.get("method", "").upper())
+    axes[0, 0].set_title("search convergence (all rounds)")
+    grid = result.figures["rates"]["grid"]
+    cs = [max(r["c"], 1e-3) for r in grid]
+    axes[0, 1].semilogx(cs, [r["worst_error_ratio"] for r in grid], "o-")
+    axes[0, 1].axvline(max(result.figures["rates"]["chosen_c"], 1e-3), color="k", ls="--",
+                       label="chosen")  # fmt: skip
+    axes[0, 1].set_xlabel("rate scale c (c = 0 plotted at 1e-3)")
+    axes[0, 1].set_ylabel("worst-case RMS(e) / RMS(r)")
+    axes[0, 1].set_title("adaptation rates, long walk, nominal + perturbed legs")
+    axes[0, 1].legend()
+    ref = walk.reference
+    for i, (ax, j) in enumerate(zip(axes[1], ("hip", "knee"), strict=True)):
+        ax.plot(ref.time, ref.angles_rad[:, i], "k--", lw=1.0, label="desired")
+        for name, rec in walk.records.items():
+            ax.plot(rec.time, rec.angle[:, 0, i], lw=1.0, label=name.upper())
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(f"{j} [rad]")
+        ax.legend(loc="upper right")
     fig.tight_layout()
     return fig
 

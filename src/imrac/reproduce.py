@@ -22,6 +22,7 @@ Reference values are the papers' printed numbers (cited by table) and nothing el
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -1331,8 +1332,25 @@ HOLDS = "holds"
 NOT_HOLD = "does not hold"
 STAT_METRICS: tuple[str, str, str] = ("me", "ae", "rms")
 CONTROLLER_LABEL = {"mrac": "MRAC", "imrac-zn": "IMRAC-ZN", "imrac": "IMRAC"}
-CONTROLLERS_2023: tuple[str, ...] = ("mrac", "imrac-zn", "imrac")
-CONTROLLERS_2019: tuple[str, ...] = ("mrac", "imrac")
+# The papers' IMRAC is the one initialised with their printed gains: ``imrac-paper`` in the
+# product, called "imrac" inside this report (the product's ``imrac`` is designed for the
+# loop that runs; see ``imrac design``).
+CONTROLLERS_2023: tuple[str, ...] = ("mrac", "imrac-zn", "imrac-paper")
+CONTROLLERS_2019: tuple[str, ...] = ("mrac", "imrac-paper")
+
+
+def _paper_names(res: GaitResult) -> GaitResult:
+    """``imrac-paper`` renamed ``imrac`` in every table of the result (the papers' name)."""
+
+    def ren(d: dict[str, Any]) -> dict[str, Any]:
+        return {("imrac" if k == "imrac-paper" else k): v for k, v in d.items()}
+
+    return dataclasses.replace(
+        res, records=ren(res.records), stats=ren(res.stats), frozen=ren(res.frozen),
+        initial_gains=ren(res.initial_gains),
+        diverged=["imrac" if c == "imrac-paper" else c for c in res.diverged],
+    )  # fmt: skip
+
 
 # 2023 Table 6 and 2019 Table 3: {controller: {joint: (ME, AE, RMS)}}, rad.
 PAPER_2023_TABLE6: Mapping[str, Mapping[str, tuple[float, float, float]]] = {
@@ -1572,7 +1590,7 @@ def _run_experiment(paper: str, truth: Truth, duration_s: float, seed: int) -> _
             seed=seed,
         )
     t0 = time.perf_counter()
-    res = run_gait_experiment(cfg)
+    res = _paper_names(run_gait_experiment(cfg))
     wall = time.perf_counter() - t0
     label = "virtual exoskeleton" if truth == "nonlinear" else "identified models alone"
     return _Experiment(f"{paper}_{truth}", paper, truth, label, res, wall, _diagnostics(res))

@@ -82,7 +82,9 @@ class CampaignIn(BaseModel):
 
 class SessionIn(BaseModel):
     patient_id: int
-    controller: str = Field(default="imrac-zn", pattern="^(imrac|imrac-zn|mrac|pd|pid)$")
+    controller: str = Field(
+        default="imrac-zn", pattern="^(imrac|imrac-zn|imrac-paper|mrac|pd|pid)$"
+    )
     speed_class: str = Field(default="Free", max_length=20)
     stride_s: float = Field(default=2.5, ge=1.0, le=6.0)
     amplitude_pct: float = Field(default=50.0, ge=0.0, le=100.0)
@@ -490,6 +492,17 @@ def _start(body: SessionIn, p: Patient, db: str, rate_hz: float) -> LiveSession:
         **body.model_dump(), "duration_s": duration, "rate_hz": rate_hz, "patient_id": p.id,
         "hip_deg": [p.hip_min_deg, p.hip_max_deg], "knee_deg": [p.knee_min_deg, p.knee_max_deg],
     }  # fmt: skip
+    if body.controller in ("imrac", "pd"):
+        # The designed IMRAC for the family's models at this rate and amplitude, from the
+        # design cache (designed once, here, not in the loop process): the loop process gets
+        # the controller file's content, so it starts as fast as for any other controller.
+        from ..cli_design import cached_design
+        from ..experiments import GaitExperiment, design_settings
+
+        cfg = GaitExperiment(family=body.family, dt=1.0 / rate_hz, stride_s=body.stride_s,
+                             amplitude=body.amplitude_pct / 100.0)  # fmt: skip
+        spec = cached_design(cfg.joint_models(), design_settings(cfg), quiet=True)
+        settings["controller_spec"] = spec.to_dict()
     try:
         build_plan(settings)
     except TrajectoryError as exc:

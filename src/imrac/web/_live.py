@@ -44,39 +44,50 @@ class Pausable:
 
 
 def build_plan(settings: dict[str, Any]) -> dict[str, Any]:
-    """Reference, controller and safety limits for validated session ``settings``.
+    """Reference, controller and safety limits for validated session ``settings``: the one
+    session plan (:func:`imrac.experiments.plan_session`) from the controller's spec —
+    ``settings["controller_spec"]`` (a controller file's content, e.g. a patient's design)
+    when given, else the named controller for the family.
 
     Raises ``TrajectoryError`` when the walk would leave the patient's range of motion and
-    ``ExperimentError`` for unusable controller settings — before anything moves.
+    ``ExperimentError``/``SpecError`` for unusable controller settings — before anything moves.
     """
     from ..adaptive import AdaptiveOptions
-    from ..control import PerJoint
-    from ..experiments import GaitExperiment, joint_controllers
+    from ..experiments import (
+        ControllerSpec,
+        Exercise,
+        GaitExperiment,
+        controller_spec,
+        plan_session,
+    )
     from ..runtime.safety import SafetyConfig
-    from ..trajectories import RangeOfMotion, gait_reference
+    from ..trajectories import RangeOfMotion
     from ..tuning import default_bounds
 
     rom = RangeOfMotion.from_deg(hip_deg=tuple(settings["hip_deg"]),
                                  knee_deg=tuple(settings["knee_deg"]))  # fmt: skip
     dt = 1.0 / settings["rate_hz"]
     amp = settings["amplitude_pct"] / 100.0
-    kw = {"stride_s": settings["stride_s"], "amplitude": amp,
-          "duration_s": settings["duration_s"], "dt": dt, "limits": rom}  # fmt: skip
-    left = gait_reference(settings["speed_class"], **kw)
-    right = gait_reference(settings["speed_class"], phase_s=settings["stride_s"] / 2, **kw)
     box = default_bounds("pd" if settings["family"] == "amiri2023" else "pid")
+    design = None
+    if settings.get("controller_spec") is not None:
+        design = ControllerSpec.from_dict(settings["controller_spec"])
     cfg = GaitExperiment(
         family=settings["family"], controllers=(settings["controller"],), dt=dt,
         stride_s=settings["stride_s"], amplitude=amp, duration_s=settings["duration_s"],
-        options=AdaptiveOptions.robust(box.lower, box.upper),
+        options=AdaptiveOptions.robust(box.lower, box.upper), design=design,
     )  # fmt: skip
-    ctrls, gains, _ = joint_controllers(cfg, settings["controller"])
+    spec = controller_spec(cfg, settings["controller"])
+    plan = plan_session(spec, Exercise(
+        duration_s=settings["duration_s"], stride_s=settings["stride_s"], amplitude=amp,
+        speed_class=settings["speed_class"], limits=rom,
+    ))  # fmt: skip
     return {
-        "reference": np.column_stack([left.angles_rad, right.angles_rad]),
-        "controller": PerJoint([ctrls[0], ctrls[1], ctrls[0], ctrls[1]]),
+        "reference": plan.reference,
+        "controller": plan.controller,
         "safety": SafetyConfig(limits=rom),
-        "initial_gains": gains,
-        "description": left.description,
+        "initial_gains": plan.initial_gains,
+        "description": plan.description,
     }
 
 

@@ -1,0 +1,237 @@
+"""``imrac design`` and the controller file every other command reads (CLI adapter).
+
+Also the on-disk cache of designs: ``--controller imrac`` with no ``--controller-file`` uses
+the design for the models and loop in use, computed once and kept under
+``$IMRAC_CACHE_DIR`` (default ``$XDG_CACHE_HOME/imrac/designs``, else
+``~/.cache/imrac/designs``), keyed by the models, the design settings and the imrac version.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from .cli_args import number_arg
+from .experiments import (
+    ControllerSpec,
+    DesignSettings,
+    GaitExperiment,
+    SpecError,
+    design_controller,
+    design_settings,
+    models_digest,
+)
+from .metrics._json import json_value
+from .plants import JointModel, preset_family
+
+__all__ = ["DesignUsageError", "add_design_parser", "cached_design", "load_controller_file",
+           "with_design"]  # fmt: skip
+
+MAX_FILE_BYTES = 1_000_000
+
+
+class DesignUsageError(Exception):
+    """Bad design input or controller file (one line, exit 2)."""
+
+
+def _say(msg: str) -> None:
+    print(f"imrac design: {msg}", file=sys.stderr, flush=True)
+
+
+def load_controller_file(path: str, models: dict[str, JointModel] | None = None,
+                         rate_hz: float | None = None) -> ControllerSpec:  # fmt: skip
+    """Read and validate a controller file; with ``models``/``rate_hz``, refuse a file made
+    for other models or another rate."""
+    p = Path(path)
+    if not p.is_file():
+        raise DesignUsageError(f"--controller-file {path}: not a readable file")
+    try:
+        if p.stat().st_size > MAX_FILE_BYTES:
+            raise DesignUsageError(f"--controller-file {path}: larger than 1 MB, not a controller")
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DesignUsageError(f"--controller-file {path}: cannot read it ({exc})") from None
+    try:
+        spec = ControllerSpec.from_json(text)
+        if models is not None:
+            spec.check_models(models)
+    except SpecError as exc:
+        raise DesignUsageError(f"--controller-file {path}: {exc}") from None
+    if rate_hz is not None and abs(spec.rate_hz - rate_hz) > 1e-9 * rate_hz:
+        raise DesignUsageError(
+            f"--controller-file {path}: designed for {spec.rate_hz:g} Hz, the loop runs at "
+            f"{rate_hz:g} Hz (imrac design --rate {rate_hz:g})"
+        )
+    return spec
+
+
+def _cache_dir() -> Path:
+    env = os.environ.get("IMRAC_CACHE_DIR")
+    if env:
+        return Path(env) / "designs"
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "imrac" / "designs"
+
+
+def cached_design(models: dict[str, JointModel], settings: DesignSettings,
+                  quiet: bool = False) -> ControllerSpec:  # fmt: skip
+    """The design for ``models`` and ``settings``: from the cache, or computed and stored
+    (an unwritable cache only costs the time of designing again)."""
+    from . import __version__
+
+    key = hashlib.sha256(
+        f"{models_digest(models)}|{settings!r}|{__version__}".encode()
+    ).hexdigest()[:24]
+    path = _cache_dir() / f"{key}.json"
+    try:
+        spec = ControllerSpec.from_json(path.read_text(encoding="utf-8"))
+        spec.check_models(models)
+        return spec
+    except (OSError, UnicodeDecodeError, SpecError):
+        pass
+    if not quiet:
+        _say(f"designing IMRAC for models {models_digest(models)} at {settings.rate_hz:g} Hz "
+             "(first use; cached for next time)")  # fmt: skip
+    spec = design_controller(models, settings, version=__version__).spec
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _atomic_write(path, spec.to_json())
+    except OSError:
+        pass
+    return spec
+
+
+def with_design(cfg: GaitExperiment, controller_file: str | None, quiet: bool = False
+                ) -> GaitExperiment:  # fmt: skip
+    """``cfg`` with its ``design`` set when a controller needs one (``imrac``, ``pd``): the
+    controller file (checked against the models and rate) or the cached design."""
+    if controller_file is not None:
+        spec = load_controller_file(controller_file, cfg.joint_models(), 1.0 / cfg.dt)
+        return dataclasses.replace(cfg, design=spec)
+    if not ({"imrac", "pd"} & set(cfg.controllers)) or cfg.design is not None:
+        return cfg
+    spec = cached_design(cfg.joint_models(), design_settings(cfg), quiet=quiet)
+    return dataclasses.replace(cfg, design=spec)
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def check_writable(path: str, flag: str) -> Path:
+    """``path`` can be created (its folder exists and is writable, it is not a folder)."""
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise DesignUsageError(f"{flag} {path} is a directory")
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise DesignUsageError(f"{flag} {path}: folder {parent} does not exist or is not writable")
+    return p
+
+
+def add_design_parser(sub: Any) -> None:
+    """Register ``imrac design``."""
+    d = sub.add_parser("design", help="design IMRAC for your joint models on the loop that runs")
+    d.add_argument(
+        "--plant",
+        default="amiri2023",
+        choices=["amiri2023", "amiri2019"],
+        help="joint-model family (and default law: pd for 2023, pid for 2019)",
+    )
+    d.add_argument("--hip-model", help="hip model instead of the family's: preset, b,a1..a4, file:")
+    d.add_argument("--knee-model", help="knee model instead of the family's (as --hip-model)")
+    d.add_argument("--rate", type=number_arg("--rate", 50, 20_000, strict=False), default=1000.0,
+                   help="control rate of the loop that will run, Hz")  # fmt: skip
+    d.add_argument("--law", choices=["pd", "pid"], help="pd (2023 MIT rule) or pid (2019)")
+    d.add_argument("--method", choices=["pso", "ga", "de"], default="pso")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument(
+        "--amplitude",
+        type=number_arg("--amplitude", 0.05, 1.5, strict=False),
+        default=1.0,
+        help="walk amplitude of the objective (share of normal gait)",
+    )
+    d.add_argument("--stride", type=number_arg("--stride", 0.5, 10, strict=False), default=2.5,
+                   help="stride period, s")  # fmt: skip
+    d.add_argument("--encoder-cpr", type=int, default=8192, help="encoder counts per revolution")
+    d.add_argument("--out", default="controller.json", help="controller file to write")
+    d.add_argument("--plot", help="PNG: search convergence and the designed walk")
+    d.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    d.set_defaults(func=_cmd_design)
+
+
+def _models(args: argparse.Namespace) -> dict[str, JointModel]:
+    from .cli_experiment import ExperimentUsageError, joint_model_args
+
+    models = dict(preset_family(args.plant))
+    try:
+        models.update(joint_model_args(args))
+    except ExperimentUsageError as exc:
+        raise DesignUsageError(str(exc)) from None
+    return models
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    if args.seed < 0:
+        raise DesignUsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    if not 0 <= args.encoder_cpr <= 2**24:
+        raise DesignUsageError(f"--encoder-cpr must be in [0, 16777216], got {args.encoder_cpr}")
+    out = check_writable(args.out, "--out")
+    plot = check_writable(args.plot, "--plot") if args.plot else None
+    models = _models(args)
+    law = args.law or ("pd" if args.plant == "amiri2023" else "pid")
+    try:
+        settings = DesignSettings(
+            law=law, rate_hz=args.rate, method=args.method, seed=args.seed,
+            amplitude=args.amplitude, stride_s=args.stride, encoder_cpr=args.encoder_cpr,
+        )  # fmt: skip
+    except SpecError as exc:
+        raise DesignUsageError(str(exc)) from None
+    from . import __version__
+
+    result = design_controller(models, settings, version=__version__, progress=_say)
+    _atomic_write(out, result.spec.to_json())
+    if plot is not None:
+        from .experiments import run_gait_experiment
+        from .plotting import design_figure, save_figure
+
+        walk = run_gait_experiment(GaitExperiment(
+            family=args.plant, controllers=("imrac",), design=result.spec, dt=settings.dt,
+            stride_s=settings.stride_s, amplitude=settings.amplitude,
+            duration_s=4 * settings.stride_s, models=models, encoder_cpr=settings.encoder_cpr,
+        ))  # fmt: skip
+        save_figure(design_figure(result, walk), plot)
+    fig = result.figures
+    if args.json:
+        print(json.dumps(json_value({"out": str(out), **result.to_dict()}), indent=2))
+        return 0
+    print(f"IMRAC designed for {args.plant} models {models_digest(models)} at {args.rate:g} Hz "
+          f"({args.method}, seed {args.seed}, {fig['wall_time_s']:.1f} s)")  # fmt: skip
+    for j, f in fig["joints"].items():
+        gains = ", ".join(f"{k} = {v:.4g}" for k, v in f["gains"].items())
+        print(f"  {j:<5} {gains}; |z|max {f['pole_radius']:.4f}, GM {f['gain_margin_db']:.1f} dB, "
+              f"PM {f['phase_margin_deg']:.1f} deg")  # fmt: skip
+    r = fig["rates"]
+    print(f"  adaptation: c = {r['chosen_c']:g} (rates = c x gains); worst-case walk error ratio "
+          f"{r['chosen']['worst_error_ratio']:.4f} vs {r['fixed']['worst_error_ratio']:.4f} fixed"
+          f"{'' if r['adaptation_helps'] else ' (adaptation does not lower it here)'}")  # fmt: skip
+    if fig["optimum_on_bound"]:
+        print(
+            f"  note: optimum still on the search box bound: {', '.join(fig['optimum_on_bound'])}"
+        )
+    print(f"wrote {out}")
+    return 0
