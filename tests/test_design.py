@@ -206,3 +206,22 @@ def test_controller_file_errors_are_one_line(tmp_path: Path) -> None:
     bad.write_text("[" * 100_000)
     r = run_cli(["experiment", "gait", "--controller-file", str(bad), "--duration", "1"])
     assert r.returncode == 2 and "Traceback" not in r.stderr and len(r.stderr.splitlines()) == 1
+
+
+@pytest.mark.parametrize("rate", ["1000", "500"])
+def test_run_imrac_walks_the_virtual_exoskeleton(rate: str) -> None:
+    """Issue 13: ``imrac run --device virtual --controller imrac``, 8 s at amplitude 0.5:
+    no fault and RMS <= 0.05 rad per joint (the printed gains tripped overspeed in 50 ms)."""
+    r = run_cli(["run", "--device", "virtual", "--controller", "imrac", "--rate", rate,
+                 "--duration", "8", "--amplitude", "0.5", "--json"])  # fmt: skip
+    rep = json.loads(r.stdout)
+    assert r.returncode == 0, (rep["faults"], r.stderr)
+    assert rep["final_state"] == "completed" and not rep["faults"]
+    for j in ("left_hip", "left_knee", "right_hip", "right_knee"):
+        assert rep["tracking"]["joints"][j]["rms"] <= 0.05
+
+
+def test_gains_are_refused_where_they_would_be_ignored() -> None:
+    r = run_cli(["run", "--device", "virtual", "--controller", "imrac-zn", "--gains",
+                 "hip=1,1;knee=1,1", "--duration", "0.1"])  # fmt: skip
+    assert r.returncode == 2 and "imrac-paper" in r.stderr and "Traceback" not in r.stderr

@@ -37,7 +37,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             cfg = with_design(GaitExperiment(
                 family=args.plant, controllers=controllers, duration_s=args.duration,
                 delay_samples=args.delay_samples, noise_std_rad=args.noise_std_rad,
-            ), args.controller_file)  # fmt: skip
+            ), args.controller_file, quiet=args.quiet)  # fmt: skip
         except (DesignUsageError, ExperimentError) as exc:
             raise CampaignUsageError(str(exc)) from None
         design = None if cfg.design is None else cfg.design.to_dict()

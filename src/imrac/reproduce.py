@@ -1331,24 +1331,33 @@ SINE_2019: Mapping[str, Any] = {
 HOLDS = "holds"
 NOT_HOLD = "does not hold"
 STAT_METRICS: tuple[str, str, str] = ("me", "ae", "rms")
-CONTROLLER_LABEL = {"mrac": "MRAC", "imrac-zn": "IMRAC-ZN", "imrac": "IMRAC"}
+CONTROLLER_LABEL = {
+    "mrac": "MRAC",
+    "imrac-zn": "IMRAC-ZN",
+    "imrac": "IMRAC",
+    "imrac-designed": "IMRAC, designed by imrac",
+}
+DESIGNED = "imrac-designed"
 # The papers' IMRAC is the one initialised with their printed gains: ``imrac-paper`` in the
 # product, called "imrac" inside this report (the product's ``imrac`` is designed for the
 # loop that runs; see ``imrac design``).
-CONTROLLERS_2023: tuple[str, ...] = ("mrac", "imrac-zn", "imrac-paper")
-CONTROLLERS_2019: tuple[str, ...] = ("mrac", "imrac-paper")
+# loop that runs; see ``imrac design``), which runs beside them as "imrac-designed".
+CONTROLLERS_2023: tuple[str, ...] = ("mrac", "imrac-zn", "imrac-paper", "imrac")
+CONTROLLERS_2019: tuple[str, ...] = ("mrac", "imrac-paper", "imrac")
 
 
 def _paper_names(res: GaitResult) -> GaitResult:
-    """``imrac-paper`` renamed ``imrac`` in every table of the result (the papers' name)."""
+    """``imrac-paper`` renamed ``imrac`` (the papers' name) and the product's designed
+    ``imrac`` renamed ``imrac-designed`` in every table of the result."""
+    names = {"imrac": DESIGNED, "imrac-paper": "imrac"}
 
     def ren(d: dict[str, Any]) -> dict[str, Any]:
-        return {("imrac" if k == "imrac-paper" else k): v for k, v in d.items()}
+        return {names.get(k, k): v for k, v in d.items()}
 
     return dataclasses.replace(
         res, records=ren(res.records), stats=ren(res.stats), frozen=ren(res.frozen),
         initial_gains=ren(res.initial_gains),
-        diverged=["imrac" if c == "imrac-paper" else c for c in res.diverged],
+        diverged=[names.get(c, c) for c in res.diverged],
     )  # fmt: skip
 
 
@@ -1674,6 +1683,18 @@ def _stats_table(
                 rows.append(row)
             if why is not None:
                 reasons.append(f"- {CONTROLLER_LABEL[c]} {joint}: {why}.")
+    if DESIGNED in ours_all:
+        # Not in the paper: the same walk with IMRAC designed by imrac for this loop.
+        for joint in JOINTS:
+            d = exp.diag[DESIGNED][joint]
+            for m in STAT_METRICS:
+                row = {"controller": CONTROLLER_LABEL[DESIGNED], "joint": joint,
+                       "metric": m.upper(), "paper": None, "ours": ours_all[DESIGNED][joint][m],
+                       "rel_diff": None, "verdict": NOT_IN_PAPER, "stable": d["stable"],
+                       "saturated_share": d["saturated_share"]}  # fmt: skip
+                if other_all is not None:
+                    row["ours_other_truth"] = other_all[DESIGNED][joint][m]
+                rows.append(row)
     columns = [
         ("controller", "controller"),
         ("joint", "joint"),
@@ -2041,6 +2062,19 @@ def _claims_2023(exps: Mapping[str, _Experiment]) -> list[dict[str, Any]]:
                     values={"rms": rms},
                 )
             )
+            if DESIGNED in st:
+                # The same claim for IMRAC designed by imrac (not the paper's controller).
+                rd = {"imrac-designed": st[DESIGNED][joint]["rms"], "imrac-zn": r_z, "mrac": r_m}
+                low_d = _inf(rd[DESIGNED]) < _inf(r_z) and _inf(rd[DESIGNED]) < _inf(r_m)
+                rows.append(
+                    _claim_row(
+                        "2023-imrac-lowest-rms", joint, f"{on}; {CONTROLLER_LABEL[DESIGNED]}",
+                        low_d, "RMS: " + _order_text(rd),
+                        "IMRAC designed by imrac is lowest" if low_d
+                        else "IMRAC designed by imrac is not lowest",
+                        values={"rms": rd},
+                    )
+                )  # fmt: skip
             me = {c: st[c][joint]["me"] for c in ("mrac", "imrac-zn", "imrac")}
             high = _inf(me["mrac"]) > _inf(me["imrac-zn"]) and _inf(me["mrac"]) > _inf(me["imrac"])
             rows.append(

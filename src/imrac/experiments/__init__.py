@@ -3,6 +3,7 @@ design for the loop that runs and the session plan (orchestration of the numeric
 
 from ._design import (
     DESIGN_METHODS,
+    DesignError,
     DesignResult,
     DesignSettings,
     closed_loop_model,
@@ -32,6 +33,7 @@ __all__ = [
     "PAPER_INITIAL_GAINS",
     "SPEC_VERSION",
     "ControllerSpec",
+    "DesignError",
     "DesignResult",
     "DesignSettings",
     "Exercise",

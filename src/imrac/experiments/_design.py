@@ -11,13 +11,17 @@ every gain, so the box spans decades):
 
 ``J = walk + W_STEP * step + infeasible``
 
-- ``walk``: worst case, over the nominal *nonlinear* virtual leg (gravity, coupling, both
+- ``walk``: worst case, over the nominal *nonlinear* virtual leg (with the seeded interaction
+  torque of the walking experiments, ``disturbance_nm``) (gravity, coupling, both
   joints walking together) and the linearisations of ``n_perturbed`` legs whose 19 physical
   parameters are scaled by seeded log-uniform factors within ``±perturb``, of the mean over
   the joints of ``RMS(e_j) / RMS(r_j)`` over ``strides`` strides of the walking reference at
-  ``amplitude`` — through every stage of the chain: ZOH at the run rate, ±v_max saturation,
-  8-bit PWM, encoder quantisation, measurement noise (common random numbers: the same seed
-  for every candidate), the one-sample delay, the derivative filter.
+  ``amplitude`` (the linearisations, with the nominal models, also at ``fast_stride_s``: one
+  walking speed must not decide the gains; the worst cases of the two walks are averaged) —
+  through every stage of the chain: ZOH at the
+  run rate, ±v_max saturation, 8-bit PWM, encoder quantisation, measurement noise (common
+  random numbers: the same seed for every candidate), the one-sample delay, the derivative
+  filter.
 - ``step``: the papers' criterion, ITAE of a unit step, on the saturated sampled loop of
   each nominal joint model over ``step_t_end_s`` (mean over the joints).
 - ``infeasible``: 10 plus the violation when a constraint fails: linear sampled-loop poles
@@ -43,6 +47,7 @@ error (adaptation kept at no measurable cost); else ``c = 0``.  The figures say 
 from __future__ import annotations
 
 import datetime
+import itertools
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -72,10 +77,12 @@ __all__ = [
     "DESIGN_METHODS",
     "RATE_GRID",
     "W_STEP",
+    "DesignError",
     "DesignResult",
     "DesignSettings",
     "design_controller",
     "fixed_gains",
+    "interaction_torque",
 ]
 
 DESIGN_METHODS: tuple[str, ...] = ("pso", "ga", "de")
@@ -108,13 +115,18 @@ class DesignSettings:
     method : {"pso", "ga", "de"}
     seed : int
     strides, stride_s, amplitude : walk of the objective (after its one-stride ramp).
+    fast_stride_s : a second, faster walk the linearised robustness set also walks (0: none).
     perturb, n_perturbed : robustness set (physical parameters, log-uniform factors).
     encoder_cpr, noise_std_rad, delay_samples, pwm_bits, v_max, derivative_filter_s : the
         chain as deployed.
     pole_radius, min_gain_margin, min_phase_margin_deg, max_saturated : constraints.
-    particles, iterations : size of the search (GA: population, generations).
+    particles, iterations : size of the search (GA: population, generations); ``iterations``
+        0 = the law's default, 30 for PD (2 genes per joint), 60 for PID (3 genes per joint,
+        whose feasible set under ``|z| <= 0.99`` is narrow: the integral pole).
     adapt_duration_s : walk over which the adaptation rates are chosen.
+    disturbance_nm : peak interaction torque during that walk (:func:`interaction_torque`).
     max_widen : how often a bound the optimum sits on is widened.
+    max_restarts : fresh searches when no candidate met the constraints.
     """
 
     law: str = "pd"
@@ -123,6 +135,7 @@ class DesignSettings:
     seed: int = 0
     strides: int = 3
     stride_s: float = 2.5
+    fast_stride_s: float = 1.1
     amplitude: float = 1.0
     perturb: float = 0.2
     n_perturbed: int = 8
@@ -138,9 +151,11 @@ class DesignSettings:
     max_saturated: float = 0.05
     step_t_end_s: float = 2.0
     particles: int = 20
-    iterations: int = 30
+    iterations: int = 0
     adapt_duration_s: float = 78.0
+    disturbance_nm: float = 0.5
     max_widen: int = 2
+    max_restarts: int = 3
 
     def __post_init__(self) -> None:
         if self.law not in _NAMES:
@@ -152,6 +167,7 @@ class DesignSettings:
         checks: list[tuple[str, float, float, float]] = [
             ("rate_hz", self.rate_hz, 50.0, 20_000.0),
             ("stride_s", self.stride_s, 0.5, 10.0),
+            ("fast_stride_s", self.fast_stride_s, 0.0, 10.0),
             ("amplitude", self.amplitude, 0.05, 1.5),
             ("perturb", self.perturb, 0.0, 0.9),
             ("noise_std_rad", self.noise_std_rad, 0.0, 0.1),
@@ -163,6 +179,7 @@ class DesignSettings:
             ("max_saturated", self.max_saturated, 0.0, 1.0),
             ("step_t_end_s", self.step_t_end_s, 0.1, 60.0),
             ("adapt_duration_s", self.adapt_duration_s, 1.0, 3600.0),
+            ("disturbance_nm", self.disturbance_nm, 0.0, 50.0),
         ]
         for name, v, lo, hi in checks:
             if not (math.isfinite(v) and lo <= v <= hi):
@@ -175,8 +192,9 @@ class DesignSettings:
             ("delay_samples", self.delay_samples, 0, 50),
             ("pwm_bits", self.pwm_bits, 1, 16),
             ("particles", self.particles, 4, 1000),
-            ("iterations", self.iterations, 1, 1000),
+            ("iterations", self.iterations, 0, 1000),
             ("max_widen", self.max_widen, 0, 5),
+            ("max_restarts", self.max_restarts, 0, 10),
         ]
         for name, v, lo, hi in ints:
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
@@ -187,6 +205,11 @@ class DesignSettings:
         """Control period, s."""
         return 1.0 / self.rate_hz
 
+    @property
+    def n_iterations(self) -> int:
+        """Iterations of each search (``iterations``, or the law's default)."""
+        return self.iterations or (30 if self.law == "pd" else 60)
+
     def chain(self) -> tuple[ActuatorChain, SensorChain]:
         """The actuator and sensor chain as deployed."""
         return (
@@ -194,6 +217,10 @@ class DesignSettings:
             SensorChain(counts_per_rev=self.encoder_cpr or None,
                         noise_std_rad=self.noise_std_rad, delay_samples=self.delay_samples),
         )  # fmt: skip
+
+
+class DesignError(SpecError):
+    """The design found no controller that meets its constraints."""
 
 
 @dataclass(frozen=True)
@@ -218,6 +245,23 @@ class DesignResult:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (``imrac design --json``)."""
         return {"controller": self.spec.to_dict(), "figures": self.figures}
+
+
+def interaction_torque(n: int, dt: float, stride_s: float, amplitude_nm: float, seed: int
+                       ) -> FloatArray:  # fmt: skip
+    """Human-robot interaction torque (n, 2), N m: per joint a seeded multi-sine at the stride
+    frequency and its first two harmonics (amplitudes 1, 1/2, 1/3, random phases), scaled to
+    peak ``amplitude_nm``.  The walking experiments and the design's rate grid meet the same
+    disturbance."""
+    rng = np.random.default_rng([seed, 1])
+    t = np.arange(n) * dt
+    w = 2 * np.pi / stride_s
+    tau = np.zeros((n, 2))
+    for j in range(2):
+        for h in (1, 2, 3):
+            tau[:, j] += np.sin(h * w * t + rng.uniform(0, 2 * np.pi)) / h
+        tau[:, j] *= amplitude_nm / max(1e-12, float(np.max(np.abs(tau[:, j]))))
+    return tau
 
 
 def fixed_gains(spec: ControllerSpec, name: str = "pd") -> ControllerSpec:
@@ -285,8 +329,8 @@ class _Problem:
         self.leg = LegModel(nominal)
         self.perturbed_legs = [LegModel(p) for p in self.perturbed_params]
         self.lin = {
-            "hip": [p.joint_model("hip") for p in self.perturbed_params],
-            "knee": [p.joint_model("knee") for p in self.perturbed_params],
+            "hip": [self.models["hip"]] + [p.joint_model("hip") for p in self.perturbed_params],
+            "knee": [self.models["knee"]] + [p.joint_model("knee") for p in self.perturbed_params],
         }
         walk = gait_reference(
             stride_s=s.stride_s, amplitude=s.amplitude, duration_s=(s.strides + 1) * s.stride_s,
@@ -294,6 +338,15 @@ class _Problem:
         )  # fmt: skip
         self.ref = walk.angles_rad
         self.ref_rms = np.sqrt(np.mean(self.ref**2, axis=0))
+        self.tau = interaction_torque(self.ref.shape[0], s.dt, s.stride_s, s.disturbance_nm,
+                                      s.seed)  # fmt: skip
+        self.lin_walks = [(self.ref, self.ref_rms)]
+        if s.fast_stride_s > 0:
+            fast = gait_reference(
+                stride_s=s.fast_stride_s, amplitude=s.amplitude,
+                duration_s=(s.strides + 1) * s.fast_stride_s, dt=s.dt,
+            ).angles_rad  # fmt: skip
+            self.lin_walks.append((fast, np.sqrt(np.mean(fast**2, axis=0))))
         self.step = {
             j: StepObjective(self.models[j], self.kind, t_end=s.step_t_end_s, dt=s.dt,
                              saturate=True, v_max=s.v_max)
@@ -343,32 +396,44 @@ class _Problem:
             legs * n, (_controller(self.kind, g["hip"], self.s, nl),
                        _controller(self.kind, g["knee"], self.s, nl)),
             ref, dt=self.s.dt, actuator=self.actuator, sensor=self.sensor, rng=rng,
+            torque=self.tau,
         )  # fmt: skip
         err = np.zeros((n, nl))
         sat = np.zeros((n, nl))
         div = st["hip"]["diverged"].reshape(n, nl).copy()
+        groups = [nl]  # columns per walk: the session stride first
         for i, j in enumerate(JOINTS):
             err += st[j]["rms"].reshape(n, nl) / self.ref_rms[i] / 2
             sat = np.maximum(sat, st[j]["saturated"].reshape(n, nl))
-        if linear and self.s.n_perturbed:
-            m = self.s.n_perturbed
-            lerr = np.zeros((n, m))
-            lsat = np.zeros((n, m))
-            ldiv = np.zeros((n, m), dtype=bool)
-            for i, j in enumerate(JOINTS):
-                plants = ZOHPlant(self.lin[j] * n, self.s.dt)
-                rng = np.random.default_rng(np.random.SeedSequence(self.s.seed, spawn_key=(3, i)))
-                sj = tracking_stats(
-                    plants, _controller(self.kind, g[j], self.s, m), ref[:, i],
-                    actuator=self.actuator, sensor=self.sensor, rng=rng,
-                )  # fmt: skip
-                lerr += sj["rms"].reshape(n, m) / self.ref_rms[i] / 2
-                lsat = np.maximum(lsat, sj["saturated"].reshape(n, m))
-                ldiv |= sj["diverged"].reshape(n, m)
-            err = np.concatenate([err, lerr], axis=1)
-            sat = np.concatenate([sat, lsat], axis=1)
-            div = np.concatenate([div, ldiv], axis=1)
-        return {"err": err, "saturated": sat, "diverged": div}
+        if linear:
+            # The nominal and perturbed linearised joints, each joint on its own, at the
+            # session's stride and at the fast stride (the design must not be tuned to one
+            # walking speed only).
+            m = len(self.lin["hip"])
+            for w, (wref, wrms) in enumerate(self.lin_walks):
+                lerr = np.zeros((n, m))
+                lsat = np.zeros((n, m))
+                ldiv = np.zeros((n, m), dtype=bool)
+                for i, j in enumerate(JOINTS):
+                    plants = ZOHPlant(self.lin[j] * n, self.s.dt)
+                    rng = np.random.default_rng(
+                        np.random.SeedSequence(self.s.seed, spawn_key=(3, w, i))
+                    )
+                    sj = tracking_stats(
+                        plants, _controller(self.kind, g[j], self.s, m), wref[:, i],
+                        actuator=self.actuator, sensor=self.sensor, rng=rng,
+                    )  # fmt: skip
+                    lerr += sj["rms"].reshape(n, m) / wrms[i] / 2
+                    lsat = np.maximum(lsat, sj["saturated"].reshape(n, m))
+                    ldiv |= sj["diverged"].reshape(n, m)
+                err = np.concatenate([err, lerr], axis=1)
+                sat = np.concatenate([sat, lsat], axis=1)
+                div = np.concatenate([div, ldiv], axis=1)
+                if w == 0:
+                    groups[0] += m
+                else:
+                    groups.append(m)
+        return {"err": err, "saturated": sat, "diverged": div, "groups": groups}
 
     def __call__(self, P: FloatArray) -> FloatArray:
         P = np.atleast_2d(P)
@@ -384,7 +449,13 @@ class _Problem:
             with np.errstate(all="ignore"):
                 w = self.walk(gk, [self.leg], self.ref)
                 step = sum(self.step[j](gk[j]) for j in JOINTS) / 2
-            worst = np.max(np.where(w["diverged"], np.inf, w["err"]), axis=1)
+            e = np.where(w["diverged"], np.inf, w["err"])
+            # Worst case over the plants of each walk, averaged over the walks (speeds).
+            edges = np.cumsum([0, *w["groups"]])
+            worst = np.mean(
+                [np.max(e[:, a:b], axis=1) for a, b in itertools.pairwise(edges)],
+                axis=0,
+            )
             sat_excess = np.maximum(0.0, np.max(w["saturated"], axis=1) - self.s.max_saturated)
             Jok = worst + W_STEP * step
             Jok = np.where(sat_excess > 0, INFEASIBLE + 10 * sat_excess, Jok)
@@ -397,7 +468,7 @@ def _search(problem: _Problem, box: Bounds, rng: np.random.Generator,
             progress: Callable[[str], None] | None) -> Any:  # fmt: skip
     s = problem.s
     calls = [0]
-    total = s.iterations + 1
+    total = s.n_iterations + 1
 
     def f(P: FloatArray) -> FloatArray:
         out = problem(P)
@@ -409,11 +480,11 @@ def _search(problem: _Problem, box: Bounds, rng: np.random.Generator,
         return out
 
     if s.method == "pso":
-        return pso(f, box, rng, PSOOptions(particles=s.particles, iterations=s.iterations))
+        return pso(f, box, rng, PSOOptions(particles=s.particles, iterations=s.n_iterations))
     if s.method == "ga":
-        return ga(f, box, rng, GAOptions(population=s.particles, generations=s.iterations))
+        return ga(f, box, rng, GAOptions(population=s.particles, generations=s.n_iterations))
     return differential_evolution(
-        f, box, rng, popsize=max(1, s.particles // box.dim), maxiter=s.iterations, polish=False
+        f, box, rng, popsize=max(1, s.particles // box.dim), maxiter=s.n_iterations, polish=False
     )
 
 
@@ -510,12 +581,26 @@ def design_controller(
     history: list[float] = []
     widened: list[str] = []
     res: Any = None
-    for _round in range(s.max_widen + 1):
+    best: Any = None
+    best_box: Bounds | None = None
+    restarts = 0
+    for _round in range(s.max_widen + 1 + s.max_restarts):
         box = Bounds(lower.copy(), upper.copy(), tuple(names))
         res = _search(problem, box, rng, progress)
         history.extend(float(v) for v in res.history)
+        if best is None or res.fun < best.fun:
+            best, best_box = res, box
         at_lo, at_hi = _on_bound(res.x, box)
-        if not (at_lo or at_hi) or _round == s.max_widen:
+        if res.fun >= INFEASIBLE and restarts < s.max_restarts:
+            # No candidate met the constraints: the feasible set can be narrow (a PID's
+            # integral pole against |z| <= 0.99); a fresh swarm from the next seed.
+            restarts += 1
+            if progress is not None:
+                progress(f"no feasible candidate yet: new search ({restarts}/{s.max_restarts})")
+            continue
+        if not (at_lo or at_hi) or len(widened) >= 2 * s.max_widen * len(names):
+            break
+        if _round >= s.max_widen + restarts:
             break
         for i in at_lo:
             lower[i] -= 1.0
@@ -525,11 +610,20 @@ def design_controller(
             widened.append(f"{names[i]} upper to 1e{upper[i]:g}")
         if progress is not None:
             progress(f"optimum on a bound: widened ({', '.join(widened[-len(at_lo + at_hi) :])})")
+    assert best_box is not None
+    res, box = best, best_box
     at_lo, at_hi = _on_bound(res.x, box)
     still = [f"{names[i]}=lower" for i in at_lo] + [f"{names[i]}=upper" for i in at_hi]
     g = problem.split(res.x[None, :])
     gains = {j: g[j][0] for j in JOINTS}
     feasible = bool(res.fun < INFEASIBLE)
+    if not feasible:
+        raise DesignError(
+            f"no {s.law.upper()} gains met the constraints (|z| <= {s.pole_radius:g}, gain "
+            f"margin >= {s.min_gain_margin:g}, phase margin >= {s.min_phase_margin_deg:g} deg, "
+            f"saturation <= {s.max_saturated:.0%}) after {restarts + 1} searches: check the "
+            "joint models, or try another --seed / --method"
+        )
     final = problem.constraints({j: gains[j][None, :] for j in JOINTS}, n_freq=4000)
     figures: dict[str, Any] = {
         "objective": float(res.fun),
@@ -559,6 +653,7 @@ def design_controller(
     long_ref = gait_reference(stride_s=s.stride_s, amplitude=s.amplitude,
                               duration_s=s.adapt_duration_s, dt=s.dt).angles_rad  # fmt: skip
     long_rms = np.sqrt(np.mean(long_ref**2, axis=0))
+    tau = interaction_torque(long_ref.shape[0], s.dt, s.stride_s, s.disturbance_nm, s.seed)
     legs = [problem.leg, *problem.perturbed_legs]
     refs: dict[str, ReferenceModel] = {}
     refpoly: dict[str, tuple[FloatArray, FloatArray]] = {}
@@ -585,6 +680,7 @@ def design_controller(
                 actuator=problem.actuator,
                 sensor=problem.sensor,
                 rng=rng_w,
+                torque=tau,
             )
         err = sum(st[j]["rms"] / long_rms[i] / 2 for i, j in enumerate(JOINTS))
         sat = np.maximum(st["hip"]["saturated"], st["knee"]["saturated"])

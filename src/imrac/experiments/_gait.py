@@ -47,7 +47,7 @@ from ..stability._margins import ultimate_gain
 from ..trajectories import Trajectory, gait_reference
 from ..tuning._paper import paper_gains
 from ..tuning._zn import zn_pd_gains, zn_pid_gains
-from ._design import DesignSettings, design_controller, fixed_gains
+from ._design import DesignSettings, design_controller, fixed_gains, interaction_torque
 from ._spec import ControllerSpec, JointSpec, SpecError
 
 FloatArray = NDArray[np.float64]
@@ -365,7 +365,7 @@ def design_settings(cfg: GaitExperiment) -> DesignSettings:
         law="pd" if cfg.family == "amiri2023" else "pid", rate_hz=1.0 / cfg.dt,
         stride_s=cfg.stride_s, amplitude=max(0.05, min(cfg.amplitude, 1.5)),
         encoder_cpr=cfg.encoder_cpr, noise_std_rad=cfg.noise_std_rad,
-        delay_samples=cfg.delay_samples,
+        delay_samples=cfg.delay_samples, disturbance_nm=cfg.disturbance_nm,
     )  # fmt: skip
 
 
@@ -431,16 +431,7 @@ def controller_spec(cfg: GaitExperiment, name: str) -> ControllerSpec:
 def _disturbance(cfg: GaitExperiment, n: int) -> FloatArray | None:
     if cfg.truth == "linear" or cfg.disturbance_nm == 0:
         return None
-    rng = np.random.default_rng([cfg.seed, 1])
-    t = np.arange(n) * cfg.dt
-    w = 2 * np.pi / cfg.stride_s
-    tau = np.zeros((n, 2))
-    for j in range(2):
-        for h in (1, 2, 3):
-            phase = rng.uniform(0, 2 * np.pi)
-            tau[:, j] += np.sin(h * w * t + phase) / h
-        tau[:, j] *= cfg.disturbance_nm / max(1e-12, float(np.max(np.abs(tau[:, j]))))
-    return tau
+    return interaction_torque(n, cfg.dt, cfg.stride_s, cfg.disturbance_nm, cfg.seed)
 
 
 def joint_controllers(

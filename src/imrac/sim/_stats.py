@@ -102,7 +102,7 @@ def _leg_stats_loop(
     consts: FloatArray, steps: NDArray[np.int64], dt: float, codes: NDArray[np.int64],
     P0: FloatArray, S0: FloatArray, P1: FloatArray, S1: FloatArray, ref: FloatArray,
     noise_std: float, rng: np.random.Generator, v_max: float, pwm_full: float, q: float,
-    delay: int, limit: float,
+    delay: int, limit: float, tau: FloatArray,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:  # fmt: skip
     # Legs b = 0..B-1, each its own constants consts[b] and RK4 sub-steps steps[b]; the hip
     # (joint 0) and knee (joint 1) controllers in P0/S0 and P1/S1; ref (K, 2).
@@ -140,7 +140,7 @@ def _leg_stats_loop(
             if abs(v1) >= sat_v:
                 n1 += 1.0
             x0, x1, x2, x3, x4, x5 = leg_rk4_one(
-                x0, x1, x2, x3, x4, x5, v0, v1, 0.0, 0.0, c, 0, h, steps[b]
+                x0, x1, x2, x3, x4, x5, v0, v1, tau[k, 0], tau[k, 1], c, 0, h, steps[b]
             )
         st[b, 0, 0], st[b, 0, 1], st[b, 0, 2], st[b, 0, 3] = m0, a0, e0, n0
         st[b, 1, 0], st[b, 1, 1], st[b, 1, 2], st[b, 1, 3] = m1, a1, e1, n1
@@ -237,12 +237,14 @@ def leg_tracking_stats(
     sensor: SensorChain,
     rng: np.random.Generator,
     diverged_rad: float = DIVERGED_RAD,
+    torque: FloatArray | None = None,
 ) -> dict[str, TrackingStats]:
     """Track a (hip, knee) reference on every leg of a list of nonlinear leg models.
 
     The counterpart of :func:`tracking_stats` for the coupled two-link leg
     (:class:`~imrac.plants.LegModel`, RK4 with each leg's default sub-steps for ``dt``): both
-    joints move together, each leg from rest at zero angles, no external torque.
+    joints move together, each leg from rest at zero angles, with the external (interaction)
+    torque ``torque`` (K, 2) in N m on hip and knee, or none.
 
     Parameters
     ----------
@@ -288,12 +290,16 @@ def leg_tracking_stats(
         if not isinstance(leg, LegModel) or leg.locked != "none":
             raise ValueError("legs must be LegModel instances with no joint locked")
     rows = [_kernel_rows(ctrl, n, "leg_tracking_stats") for ctrl in controllers]
+    tau = np.zeros((ref.shape[0], 2)) if torque is None else np.asarray(torque, dtype=float)
+    if tau.shape != ref.shape or not np.all(np.isfinite(tau)):
+        raise ValueError(f"torque must be finite with the reference's shape {ref.shape}")
+    tau = np.ascontiguousarray(tau)
     consts = np.ascontiguousarray(np.stack([leg._consts for leg in legs]))
     steps = np.array([leg.default_substeps(dt) for leg in legs], dtype=np.int64)
     sums, div = _leg_stats_loop(
         consts, steps, float(dt), np.array([rows[0][0], rows[1][0]], dtype=np.int64),
         rows[0][1], rows[0][2], rows[1][1], rows[1][2], ref, float(sensor.noise_std_rad), rng,
-        *_chain_args(actuator, sensor), float(diverged_rad),
+        *_chain_args(actuator, sensor), float(diverged_rad), tau,
     )  # fmt: skip
     out = {j: _finish(sums[:, i], div, ref.shape[0]) for i, j in enumerate(("hip", "knee"))}
     for i, j in enumerate(("hip", "knee")):
