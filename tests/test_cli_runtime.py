@@ -52,15 +52,15 @@ RUN_CASES = {
         ["--controller", "foo"],
     ),
     "gains-count": (
-        [*RUN[:4], "imrac", "--duration", "0.1", "--gains", "hip=1"],
+        [*RUN[:4], "imrac-paper", "--duration", "0.1", "--gains", "hip=1"],
         ["--gains", "hip=1"],
     ),
     "gains-knee-missing": (
-        [*RUN[:4], "imrac", "--duration", "0.1", "--gains", "hip=1,2"],
+        [*RUN[:4], "imrac-paper", "--duration", "0.1", "--gains", "hip=1,2"],
         ["--gains", "knee"],
     ),
     "gains-not-numbers": (
-        [*RUN[:4], "imrac", "--duration", "0.1", "--gains", "hip=a,b;knee=1,2"],
+        [*RUN[:4], "imrac-paper", "--duration", "0.1", "--gains", "hip=a,b;knee=1,2"],
         ["--gains", "numbers"],
     ),
     "trajectory-missing": (

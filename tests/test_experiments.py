@@ -36,9 +36,11 @@ def test_stats_are_the_table_6_statistics_of_the_tracking_error(linear_run: obje
     assert "max_abs_voltage_v" in d and d["diverged"] == []
 
 
-def test_experiment_imrac_equals_a_hand_built_loop() -> None:
+def test_experiment_imrac_paper_equals_a_hand_built_loop() -> None:
     # The experiment wires the 2023 law exactly as documented: H0 G model, printed gains.
-    r = run_gait_experiment(GaitExperiment(truth="linear", duration_s=3.0, controllers=("imrac",)))
+    r = run_gait_experiment(
+        GaitExperiment(truth="linear", duration_s=3.0, controllers=("imrac-paper",))
+    )
     ref = gait_reference(duration_s=3.0)
     hip, knee = PRESETS["amiri2023:hip"], PRESETS["amiri2023:knee"]
     ctrl = PerJoint(
@@ -50,7 +52,7 @@ def test_experiment_imrac_equals_a_hand_built_loop() -> None:
     rec = simulate_loop(
         LinearJoints([hip, knee], 1e-3), ctrl, ref.angles_rad, actuator=ActuatorChain(pwm_bits=None)
     )
-    np.testing.assert_array_equal(rec.angle, r.records["imrac"].angle)
+    np.testing.assert_array_equal(rec.angle, r.records["imrac-paper"].angle)
 
 
 def test_nonlinear_truth_same_seed_same_result_and_frozen_analysis() -> None:

@@ -82,7 +82,13 @@ TABLE3_2019 = {
     ("IMRAC", "hip"): (0.0488, 0.0079, 0.0131),
     ("IMRAC", "knee"): (0.1096, 0.0199, 0.0238),
 }
-NAMES = {"MRAC": "mrac", "IMRAC-ZN": "imrac-zn", "IMRAC": "imrac"}
+NAMES = {
+    "MRAC": "mrac",
+    "IMRAC-ZN": "imrac-zn",
+    "IMRAC": "imrac",
+    "IMRAC, designed by imrac": "imrac-designed",
+}
+DESIGNED = "IMRAC, designed by imrac"
 WALK_TABLES = {
     "2023_table6_nonlinear": ("2023_nonlinear", TABLE6_2023),
     "2023_table6_linear": ("2023_linear", TABLE6_2023),
@@ -466,7 +472,12 @@ def test_walking_tables_printed_values(repro: Repro, key: str) -> None:
     exp_key, printed = WALK_TABLES[key]
     t = tables["tables"][key]
     assert t["tolerance_rel"] == 0.25
-    assert len(t["rows"]) == 3 * len(printed)
+    # The printed rows, and beside them the IMRAC designed by imrac (not in the paper).
+    assert len(t["rows"]) == 3 * len(printed) + 3 * 2
+    for joint in ("hip", "knee"):
+        for metric in ("ME", "AE", "RMS"):
+            row = one(tables, key, controller=DESIGNED, joint=joint, metric=metric)
+            assert row["paper"] is None and row["verdict"] == "not in the paper"
     for (ctrl, joint), values in printed.items():
         for metric, v in zip(("ME", "AE", "RMS"), values, strict=True):
             row = one(tables, key, controller=ctrl, joint=joint, metric=metric)
@@ -484,7 +495,7 @@ def test_walking_stats_recomputed_from_records(repro: Repro, key: str) -> None:
     exp_key, printed = WALK_TABLES[key]
     exp = result["experiments"][exp_key]
     n = round(TEST_WALK_S / 1e-3)
-    for ctrl, joint in printed:
+    for ctrl, joint in [*printed, (DESIGNED, "hip"), (DESIGNED, "knee")]:
         rec = exp.records[NAMES[ctrl]]
         i = ("hip", "knee").index(joint)
         assert rec.angle.shape == (n, 1, 2)

@@ -107,7 +107,7 @@ def test_walk_over_the_pty_end_to_end(device: Proc, tmp_path: Path) -> None:
 def test_printed_gains_are_stopped_by_the_safety_layer(device: Proc) -> None:
     # The 2023 printed PD gains chatter at ±12 V on the 1 kHz quantised loop (see
     # docs/derivations.md); the speed limit stops it within milliseconds.
-    rc, out, _ = run("--device", f"serial:{device.first_line}", "--controller", "imrac",
+    rc, out, _ = run("--device", f"serial:{device.first_line}", "--controller", "imrac-paper",
                      "--duration", "3")  # fmt: skip
     assert rc == 3 and out["final_state"] == "fault"
     assert "rad/s" in out["faults"][0]["cause"] and out["faults"][0]["t_s"] < 0.5

@@ -79,8 +79,11 @@ def _gains(text: str, n: int) -> dict[str, tuple[float, ...]]:
 # --------------------------------------------------------------------------- imrac run
 
 
-def _build_run(args: argparse.Namespace) -> dict[str, Any]:
-    """Everything the run needs, validated, before any device is opened."""
+def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, Any]:
+    """Everything the run needs, validated, before any device is opened.
+
+    With ``finish=False`` the controller is left to ``out["finish"]()`` (it may have to be
+    designed: seconds of work that must not precede the device's own bad-input check)."""
     from .experiments import (
         CONTROLLERS,
         PAPER_INITIAL_GAINS,
@@ -88,6 +91,7 @@ def _build_run(args: argparse.Namespace) -> dict[str, Any]:
         ExperimentError,
         GaitExperiment,
         controller_spec,
+        exercise_references,
         plan_session,
     )
     from .hw.device import DeviceSpecError, parse_device_spec
@@ -162,20 +166,6 @@ def _build_run(args: argparse.Namespace) -> dict[str, Any]:
             raise RuntimeUsageError(f"cannot read --trajectory {path}: {exc}") from None
     exercise = Exercise(duration_s=duration, stride_s=args.stride, amplitude=args.amplitude,
                         limits=safety_cfg.limits, **exercise_kw)  # fmt: skip
-    from .cli_design import DesignUsageError, with_design
-
-    try:
-        if args.controller_file is not None and args.controller != "imrac":
-            raise RuntimeUsageError(
-                "--controller-file is the designed IMRAC: use --controller imrac"
-            )
-        cfg = with_design(cfg, args.controller_file)
-        spec = controller_spec(cfg, args.controller)
-        plan = plan_session(spec, exercise)
-    except DesignUsageError as exc:
-        raise RuntimeUsageError(str(exc)) from None
-    except (ExperimentError, TrajectoryError) as exc:
-        raise RuntimeUsageError(str(exc)) from None
     if args.record is not None:
         rec = str(args.record)
         if "://" not in rec:
@@ -184,17 +174,42 @@ def _build_run(args: argparse.Namespace) -> dict[str, Any]:
                 raise RuntimeUsageError(f"--record: directory {parent} does not exist")
             if Path(rec).is_dir():
                 raise RuntimeUsageError(f"--record {rec} is a directory")
-    return {
-        "kind": kind,
-        "family": family,
-        "controller": plan.controller,
-        "initial_gains": plan.initial_gains,
-        "reference": plan.reference,
-        "trajectory": plan.description,
-        "safety": safety_cfg,
-        "models": models,
-        "spec": spec,
-    }
+    from .cli_design import DesignUsageError, with_design
+
+    try:
+        # The exercise first: a walk outside the range of motion is refused before any
+        # design is computed.
+        exercise_references(exercise, dt)
+    except TrajectoryError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    if args.controller_file is not None:
+        if args.controller != "imrac":
+            raise RuntimeUsageError(
+                "--controller-file is the designed IMRAC: use --controller imrac"
+            )
+        try:  # the file is read and checked now, before the device is opened
+            cfg = with_design(cfg, args.controller_file)
+        except DesignUsageError as exc:
+            raise RuntimeUsageError(str(exc)) from None
+
+    def make_plan() -> dict[str, Any]:
+        try:
+            spec = controller_spec(with_design(cfg, None), args.controller)
+            plan = plan_session(spec, exercise)
+        except DesignUsageError as exc:
+            raise RuntimeUsageError(str(exc)) from None
+        except (ExperimentError, TrajectoryError) as exc:
+            raise RuntimeUsageError(str(exc)) from None
+        return {
+            "controller": plan.controller, "initial_gains": plan.initial_gains,
+            "reference": plan.reference, "trajectory": plan.description, "spec": spec,
+        }  # fmt: skip
+
+    out: dict[str, Any] = {"kind": kind, "family": family, "safety": safety_cfg,
+                           "models": models, "finish": make_plan}  # fmt: skip
+    if finish:
+        out.update(make_plan())
+    return out
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -206,7 +221,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.counts_per_rev <= 0:
         raise RuntimeUsageError(f"--counts-per-rev must be positive, got {args.counts_per_rev}")
-    plan = _build_run(args)
+    plan = _build_run(args, finish=False)
     safety = SafetyLayer(4, plan["safety"])
     if args.realtime:
         try:
@@ -224,6 +239,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         device = open_device(args.device, counts_per_rev=args.counts_per_rev, exo=exo)
     except LinkError as exc:
         raise RuntimeUsageError(str(exc)) from None
+    try:
+        plan.update(plan["finish"]())
+    except BaseException:
+        device.send_zero()
+        device.close()
+        raise
     recorder = None
     if args.record is not None:
         meta = {

@@ -1342,8 +1342,11 @@ DESIGNED = "imrac-designed"
 # product, called "imrac" inside this report (the product's ``imrac`` is designed for the
 # loop that runs; see ``imrac design``).
 # loop that runs; see ``imrac design``), which runs beside them as "imrac-designed".
-CONTROLLERS_2023: tuple[str, ...] = ("mrac", "imrac-zn", "imrac-paper", "imrac")
-CONTROLLERS_2019: tuple[str, ...] = ("mrac", "imrac-paper", "imrac")
+RUN_2023: tuple[str, ...] = ("mrac", "imrac-zn", "imrac-paper", "imrac")
+RUN_2019: tuple[str, ...] = ("mrac", "imrac-paper", "imrac")
+# The papers' rows, by the report's names.
+CONTROLLERS_2023: tuple[str, ...] = ("mrac", "imrac-zn", "imrac")
+CONTROLLERS_2019: tuple[str, ...] = ("mrac", "imrac")
 
 
 def _paper_names(res: GaitResult) -> GaitResult:
@@ -1575,7 +1578,7 @@ def _run_experiment(paper: str, truth: Truth, duration_s: float, seed: int) -> _
         cfg = GaitExperiment(
             family="amiri2023",
             truth=truth,
-            controllers=CONTROLLERS_2023,
+            controllers=RUN_2023,
             duration_s=duration_s,
             dt=DT,
             seed=seed,
@@ -1591,7 +1594,7 @@ def _run_experiment(paper: str, truth: Truth, duration_s: float, seed: int) -> _
         cfg = GaitExperiment(
             family="amiri2019",
             truth=truth,
-            controllers=CONTROLLERS_2019,
+            controllers=RUN_2019,
             reference=ref,
             stride_s=float(SINE_2019["period_s"]),
             duration_s=duration_s,

@@ -23,7 +23,7 @@ from ._gait import (
     parse_controllers,
     run_gait_experiment,
 )
-from ._plan import Exercise, SessionPlan, plan_session
+from ._plan import Exercise, SessionPlan, exercise_references, plan_session
 from ._spec import LAWS, SPEC_VERSION, ControllerSpec, JointSpec, SpecError, models_digest
 
 __all__ = [
@@ -48,6 +48,7 @@ __all__ = [
     "design_controller",
     "design_settings",
     "designed_spec",
+    "exercise_references",
     "fixed_gains",
     "joint_controllers",
     "models_digest",

@@ -566,7 +566,7 @@ def design_controller(
     --------
     >>> from imrac.plants import preset_family
     >>> r = design_controller(preset_family("amiri2023"),
-    ...                       DesignSettings(iterations=2, particles=4, n_perturbed=1,
+    ...                       DesignSettings(iterations=4, particles=8, n_perturbed=1,
     ...                                      adapt_duration_s=2.0))
     >>> r.spec.law, sorted(r.spec.joints)
     ('mit-pd-2023', ['hip', 'knee'])

@@ -24,7 +24,7 @@ from ._spec import ControllerSpec, SpecError
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Exercise", "SessionPlan", "plan_session"]
+__all__ = ["Exercise", "SessionPlan", "exercise_references", "plan_session"]
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,9 @@ class SessionPlan:
         return self.spec.initial_gains()
 
 
-def _trajectories(ex: Exercise, dt: float) -> tuple[Trajectory, Trajectory, str]:
+def exercise_references(ex: Exercise, dt: float) -> tuple[Trajectory, Trajectory, str]:
+    """Left and right references of ``ex`` at period ``dt`` and their description
+    (validated: raises :class:`TrajectoryError` outside the range of motion)."""
     if ex.csv_text is not None:
         t = load_trajectory_csv(ex.csv_text, dt=dt, duration_s=ex.duration_s, ramp_s=ex.stride_s,
                                 limits=ex.limits)  # fmt: skip
@@ -123,7 +125,7 @@ def plan_session(spec: ControllerSpec, exercise: Exercise) -> SessionPlan:
     """
     if not isinstance(spec, ControllerSpec):
         raise SpecError("plan_session needs a ControllerSpec")
-    left, right, description = _trajectories(exercise, spec.dt)
+    left, right, description = exercise_references(exercise, spec.dt)
     hip, knee = spec.controllers()
     ref = np.column_stack([left.angles_rad, right.angles_rad])
     if not np.all(np.isfinite(ref)):
