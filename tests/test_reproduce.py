@@ -588,7 +588,11 @@ def _expected_holds(row: dict[str, Any], tables: dict[str, Any], result: dict[st
             ref = exp.initial_gains["imrac"][joint][g]
             ok &= s[0] == 0.0 and bool(np.isfinite(s[-1])) and s[-1] / ref >= 0.05
         return ok
-    st = _stats_from_tables(tables, paper, on)
+    base, designed, _ = on.partition(f"; {DESIGNED}")
+    st = _stats_from_tables(tables, paper, base if designed else on)
+    if designed:
+        # The same claim, evaluated for the IMRAC designed by imrac.
+        st["imrac"] = st["imrac-designed"]
     if claim in ("2023-hip-rms-vs-mrac", "2023-hip-rms-vs-imrac-zn"):
         other = "mrac" if claim == "2023-hip-rms-vs-mrac" else "imrac-zn"
         claimed = 0.86 if other == "mrac" else 0.78
@@ -684,12 +688,13 @@ def test_experiment_diagnostics_independent(repro: Repro) -> None:
     _, result, tables = repro
     dt, tf = 1e-3, 2e-3
     rows = tables["tables"]["experiment_diagnostics"]["rows"]
-    assert len(rows) == 2 * (3 + 3 + 2)
+    # Per joint: 2023 nonlinear and linear (MRAC, IMRAC-ZN, IMRAC, designed), 2019 (3).
+    assert len(rows) == 2 * (4 + 4 + 3)
     for key, label in (("2023_nonlinear", "2023, virtual exoskeleton"),
                        ("2023_linear", "2023, identified models alone")):  # fmt: skip
         exp = result["experiments"][key]
         delay = 1 if key.endswith("nonlinear") else 0
-        for ctrl in ("MRAC", "IMRAC-ZN", "IMRAC"):
+        for ctrl in ("MRAC", "IMRAC-ZN", "IMRAC", DESIGNED):
             for i, joint in enumerate(("hip", "knee")):
                 r = one(tables, "experiment_diagnostics", experiment=label, controller=ctrl,
                         joint=joint)  # fmt: skip
@@ -711,11 +716,15 @@ def test_experiment_diagnostics_independent(repro: Repro) -> None:
                 assert r["sampled_max_abs_z_initial"] == pytest.approx(radius, rel=1e-7)
                 fa = exp.frozen[NAMES[ctrl]][joint]
                 assert r["frozen_stable_share"] == pytest.approx(float(np.mean(fa.stable)))
-    # The printed IMRAC gains (PSO hip, GA knee) are unstable as the 1 kHz discrete PD.
+    # The printed IMRAC gains (PSO hip, GA knee) are unstable as the 1 kHz discrete PD; the
+    # designed ones meet their |z| <= 0.99 on the loop they were designed for (one delay).
     for joint in ("hip", "knee"):
         r = one(tables, "experiment_diagnostics", experiment="2023, identified models alone",
                 controller="IMRAC", joint=joint)  # fmt: skip
         assert r["sampled_max_abs_z_initial"] > 1.0
+        r = one(tables, "experiment_diagnostics", experiment="2023, virtual exoskeleton",
+                controller=DESIGNED, joint=joint)  # fmt: skip
+        assert r["sampled_max_abs_z_initial"] <= 0.99 + 1e-9
 
 
 def test_walking_figures_and_report(repro: Repro) -> None:
