@@ -1865,7 +1865,11 @@ def _walking_2023(seed: int, duration_s: float, exps: dict[str, _Experiment]) ->
         f"noise {nl.result.config.noise_std_rad:g} rad, {nl.result.config.delay_samples}-sample "
         f"delay, {nl.result.config.disturbance_nm:g} N m interaction torque, seed {seed}) and the "
         f"identified models alone (±{V_MAX:g} V, ideal sensor). Run times {nl.wall_s:.1f} s and "
-        f"{lin.wall_s:.1f} s."
+        f"{lin.wall_s:.1f} s. Beside the paper's rows, not in the paper: "
+        f"{CONTROLLER_LABEL[DESIGNED]} — IMRAC initialised by `imrac design` for these models "
+        "and this 1 kHz loop (gains, reference model and rates designed on the sampled, "
+        "delayed, quantised, saturated loop of the nonlinear leg; docs/user-guide.md §8a), on "
+        "the same walks; the claims are evaluated for it too."
     )
     part.figures.extend(
         _walking_figures(
