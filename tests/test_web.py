@@ -317,3 +317,83 @@ def test_campaign_from_the_page_reports_progress(app: TestClient) -> None:
         time.sleep(0.1)
     assert j["status"] == "done", j["error"]
     assert j["result"]["settings"]["target"] == "physical"
+
+
+def _gone(pid: int) -> bool:
+    """The process has exited (a zombie waiting for its reaper counts as exited)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return True
+    return stat.rpartition(")")[2].split()[0] == "Z"
+
+
+def test_sessions_start_in_a_warm_standby_process(db: str) -> None:
+    from imrac.web import _live
+
+    with TestClient(create_app(db)) as c:
+        # Served: a standby session process is started with the app, before any request.
+        first = _live._STANDBY.process
+        assert first is not None and first.is_alive()
+        h = {"X-CSRF-Token": login(c, "physio", "physio-secret")}
+        r = c.post("/api/sessions", json={"patient_id": 1, "duration_s": 30}, headers=h)
+        assert r.status_code == 201, r.text
+        # It ran in the standby ("warming" if it came before the warm-up was over).
+        assert r.json()["standby"] in ("ready", "warming")
+        assert r.json()["startup_s"] > 0
+        assert _live._STANDBY.process is None  # none warms up beside a running session
+        c.post("/api/sessions/live/stop", headers=h)
+        assert _wait_end(c)["final_state"] == "stopped"
+        # After the run, a fresh standby is prepared for the next session.
+        second = _live._STANDBY.process
+        assert second is not None and second.is_alive() and second.pid != first.pid
+        assert not first.is_alive()
+        # A standby that died is not used: the next session is spawned as before.
+        second.kill()
+        second.join(5)
+        r = c.post("/api/sessions", json={"patient_id": 1, "duration_s": 0.3}, headers=h)
+        assert r.status_code == 201, r.text
+        assert r.json()["standby"] == "none"
+        assert _wait_end(c)["final_state"] == "completed"
+        third = _live._STANDBY.process
+        assert third is not None and third.is_alive()
+    # The application's shutdown dismisses the standby: no process is left behind.
+    third.join(10)
+    assert not third.is_alive() and _live._STANDBY.process is None
+
+
+def test_a_standby_exits_when_the_server_dies(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    code = (
+        "import time\nfrom imrac.web import _live\n_live._STANDBY.open()\n"
+        "print(_live._STANDBY.process.pid, flush=True)\ntime.sleep(120)\n"
+    )
+    server = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                              env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})  # fmt: skip
+    assert server.stdout is not None
+    pid = int(server.stdout.readline())
+    assert not _gone(pid)
+    server.send_signal(signal.SIGKILL)  # no shutdown, no atexit: only the parent watch is left
+    server.wait(10)
+    server.stdout.close()
+    t0 = time.monotonic()
+    while not _gone(pid):
+        assert time.monotonic() - t0 < 10, "the standby outlived its server"
+        time.sleep(0.05)
+
+
+def test_the_standby_warm_up_runs_every_step() -> None:
+    import queue
+
+    from imrac.web import _live
+
+    # Each step for real (a failing step would only be reported on stderr in a standby).
+    assert _live._warm_up(queue.Queue(), strict=True) is _live._PENDING
+    # A message on the queue (the next session's settings, or a dismissal) ends it at once.
+    q: queue.Queue[object] = queue.Queue()
+    q.put(None)
+    assert _live._warm_up(q, strict=True) is None

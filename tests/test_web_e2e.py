@@ -19,6 +19,37 @@ import pytest
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+# Clicking Start until the page says "running" is the session's start-up: the settings go to
+# the standby process the server started with itself, which opens the device and the record
+# (docs/web.md, "Start-up"; measured on a 2-core machine: 1.4-1.7 s quiet, 2.3-7.6 s beside
+# `stress-ng --cpu 2`, the higher figures when the first session catches the standby still
+# warming up).  Playwright's default 5 s is below the loaded figures; 30 s leaves ~4x margin.
+STARTUP_TIMEOUT_MS = 30_000
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` (Linux /proc)."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    out: set[int] = set()
+    todo = [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.add(c)
+            todo.append(c)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return False
 
 
 def _free_port() -> int:
@@ -29,6 +60,13 @@ def _free_port() -> int:
 
 @pytest.fixture
 def server(tmp_path: Path) -> Iterator[tuple[str, Path]]:
+    # numba's on-disk cache first: on a fresh checkout compiling the loop's kernels is a one-time
+    # cost (tens of seconds on a loaded machine) that a full run pays in the earlier tests; here
+    # it would be charged to whichever session comes first, whatever the order of the tests.
+    subprocess.run(
+        [sys.executable, "-c", "import queue\nfrom imrac.web._live import _warm_up\n"
+         "_warm_up(queue.Queue(), strict=True)"], check=True, env=ENV, timeout=600,
+    )  # fmt: skip
     db = tmp_path / "e2e.db"
     subprocess.run(
         [sys.executable, "-m", "imrac", "user", "add", "physio", "--role", "physiotherapist",
@@ -53,10 +91,16 @@ def server(tmp_path: Path) -> Iterator[tuple[str, Path]]:
         p.kill()
         raise AssertionError("imrac serve did not start")
     yield f"http://127.0.0.1:{port}", db
+    below = _descendants(p.pid)  # the standby session process (and multiprocessing's helper)
     p.terminate()
     p.wait(timeout=10)
     if p.stderr is not None:
         p.stderr.close()
+    # Nothing the server started outlives it.
+    deadline = time.monotonic() + 10
+    while (left := {c for c in below if _alive(c)}) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not left, f"processes left behind by imrac serve: {sorted(left)}"
 
 
 def test_browser_session_with_emergency_stop(server: tuple[str, Path]) -> None:
@@ -80,8 +124,14 @@ def test_browser_session_with_emergency_stop(server: tuple[str, Path]) -> None:
         expect(page.locator("#patients li").first).to_contain_text("Grace")
         page.screenshot(path=str(ARTIFACTS / "1-patient.png"))
         page.fill("#session-form input[name=duration_s]", "10")
-        page.click("#start")
-        expect(page.locator("#message")).to_contain_text("running")
+        with page.expect_response(
+            lambda r: r.url.endswith("/api/sessions") and r.request.method == "POST",
+            timeout=STARTUP_TIMEOUT_MS,
+        ) as started:
+            page.click("#start")
+        expect(page.locator("#message")).to_contain_text("running", timeout=STARTUP_TIMEOUT_MS)
+        # It ran in the process the server had prepared, not in one spawned on the click.
+        assert started.value.json()["standby"] in ("ready", "warming"), started.value.json()
         # The plot updates: the live feed keeps arriving.
         page.wait_for_function("window.imracLive && window.imracLive.n > 10", timeout=15000)
         n1 = page.evaluate("window.imracLive.n")

@@ -5,21 +5,38 @@ The loop runs in a separate process, not a thread of the web server: a server th
 serialising a large response holds the interpreter for milliseconds, and an emergency stop must
 reach the motors within one control period whatever the web server is doing.  The controls
 are shared events the loop reads every period; the feed and the outcome come back on queues.
+
+Start-up: a freshly spawned process spends seconds (tens of seconds on a loaded machine, more
+with numba's cache cold) importing numpy, scipy, numba and the package and compiling the
+controller and plant kernels.  So while an application is served (:func:`serve_with_standby`)
+one *standby* session process is started ahead of time: it imports everything, runs the loop
+for a few periods on a virtual device (every kernel compiled or loaded from the cache) and
+waits for the settings of the next session.  :meth:`LiveSession.start` hands the settings to it
+(spawning a cold process only if there is no live standby); after the run a new standby is
+prepared — not during it, its warm-up would take CPU from the control loop.  A standby exits
+when it is dismissed (the application's shutdown, the server's exit) or when its parent dies.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import importlib
 import multiprocessing
+import os
 import queue
+import signal
+import sys
 import threading
 import time
 from collections import deque
+from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-__all__ = ["LiveSession", "Pausable", "build_plan"]
+__all__ = ["LiveSession", "Pausable", "build_plan", "serve_with_standby"]
 
 FEED_PERIOD_S = 0.04  # 25 Hz to the browser
 
@@ -91,38 +108,140 @@ def build_plan(settings: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+# The standby's warm-up runs on these settings (the API's defaults on a typical range of
+# motion): what matters is what gets imported and compiled, not the numbers.
+_WARM_SETTINGS: dict[str, Any] = {
+    "patient_id": 0, "controller": "imrac-zn", "speed_class": "Free", "stride_s": 2.5,
+    "amplitude_pct": 50.0, "duration_s": 0.5, "strides": None, "device": "virtual",
+    "family": "amiri2023", "rate_hz": 1000.0, "hip_deg": [-20.0, 100.0],
+    "knee_deg": [-5.0, 120.0],
+}  # fmt: skip
+_WARM_PERIODS = 30
+# The kernels of every controller of the page, the page's default first (a session arriving
+# during the warm-up waits for the step under way, not for the rest).  Not "imrac" and "pd":
+# their plan *designs* the controller (GA/PSO/DE on simulations, 14-18 s under load: not
+# compilation, once per process and walk); their loop runs the kernels warmed here.
+_WARM_RUNS = (
+    ("imrac-zn", "amiri2023"), ("pid", "amiri2023"), ("mrac", "amiri2023"),
+    ("imrac-zn", "amiri2019"),
+)  # fmt: skip
+_PENDING = object()  # no message on the standby's queue yet
+
+
+def _warm_imports() -> None:
+    for name in ("..hw.device", "..runtime.loop", "..runtime.safety", "..store"):
+        importlib.import_module(name, __package__)
+
+
+def _warm_run(controller: str, family: str) -> None:
+    """Build a plan and run the loop for a few periods on a virtual device without a recorder:
+    numba compiles (or loads from its cache) every kernel such a session runs."""
+    from ..hw.device import open_device
+    from ..runtime.loop import LoopConfig, run_realtime
+    from ..runtime.safety import SafetyLayer
+
+    settings = {**_WARM_SETTINGS, "controller": controller, "family": family}
+    plan = build_plan(settings)
+    device = open_device(settings["device"])
+    try:
+        run_realtime(
+            device, Pausable(plan["controller"], threading.Event()),
+            plan["reference"][:_WARM_PERIODS], SafetyLayer(4, plan["safety"]),
+            LoopConfig(rate_hz=settings["rate_hz"]), on_sample=lambda _s: None,
+        )  # fmt: skip
+    finally:
+        device.close()
+
+
+def _warm_up(jobs: Any, *, strict: bool = False) -> Any:
+    """The standby's warm-up, step by step; stops early when a message arrives on ``jobs``
+    (returned; :data:`_PENDING` if none).  A failing step is reported on stderr and skipped
+    (``strict``: raised) — the session then compiles what it needs itself, only later."""
+    steps: list[tuple[str, Any]] = [("imports", _warm_imports)]
+    steps += [(f"{c} {f}", lambda c=c, f=f: _warm_run(c, f)) for c, f in _WARM_RUNS]
+    for name, step in steps:
+        try:
+            return jobs.get_nowait()
+        except queue.Empty:
+            pass
+        try:
+            step()
+        except Exception as exc:
+            if strict:
+                raise
+            print(f"imrac: session warm-up ({name}) failed: {type(exc).__name__}: {exc}",
+                  file=sys.stderr)  # fmt: skip
+    return _PENDING
+
+
 def _session_main(
+    stop: Any, estop: Any, paused: Any, feed: Any, done: Any, jobs: Any, ready: Any,
+    warm: bool,
+) -> None:  # fmt: skip
+    """A session process: (if ``warm``) warm up, then wait for ``(settings, db)`` on ``jobs``
+    and run that one session; ``None`` on ``jobs`` dismisses it."""
+    parent = multiprocessing.parent_process()
+    lock = threading.Lock()
+    in_session = [False]
+
+    def watch_parent() -> None:
+        # If the web server dies, nobody can press stop any more: stop the motors.  A standby
+        # (no session yet: nothing open) just goes.
+        while parent is not None and parent.is_alive():
+            time.sleep(0.05)
+        estop.set()
+        with lock:
+            if not in_session[0]:
+                os._exit(0)
+
+    threading.Thread(target=watch_parent, daemon=True).start()
+    # Ctrl-C in the server's terminal reaches its whole process group: a standby leaves its
+    # dismissal to the server.
+    interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    msg: Any = _warm_up(jobs) if warm else _PENDING
+    ready.set()
+    while msg is _PENDING:
+        try:
+            msg = jobs.get(timeout=0.1)
+        except queue.Empty:
+            pass
+    if msg is None:
+        return
+    with lock:
+        in_session[0] = True
+    signal.signal(signal.SIGINT, interrupt)
+    settings, db = msg
+    _run_session(settings, db, stop, estop, paused, feed, done)
+
+
+def _run_session(
     settings: dict[str, Any], db: str, stop: Any, estop: Any, paused: Any,
     feed: Any, done: Any,
 ) -> None:  # fmt: skip
-    """The loop process: build, open the device, record, run; report back on ``done``."""
+    """One session: build, open the device, record, run; report back on ``done``."""
     from ..hw.device import open_device
     from ..runtime.loop import LoopConfig, gain_names, run_realtime
     from ..runtime.safety import SafetyLayer
     from ..store import SessionRecorder
 
-    parent = multiprocessing.parent_process()
-
-    def watch_parent() -> None:
-        # If the web server dies, nobody can press stop any more: stop the motors.
-        while parent is not None and parent.is_alive():
-            time.sleep(0.05)
-        estop.set()
-
-    threading.Thread(target=watch_parent, daemon=True).start()
     try:
         plan = build_plan(settings)
         device = open_device(settings["device"])
     except Exception as exc:
         done.put(("error", f"{type(exc).__name__}: {exc}"))
         return
-    recorder = SessionRecorder(db, {
-        "device": settings["device"], "controller": settings["controller"],
-        "family": settings["family"], "rate_hz": settings["rate_hz"],
-        "planned_duration_s": settings["duration_s"], "trajectory": plan["description"],
-        "patient_id": settings["patient_id"],
-        "settings": {**settings, "initial_gains": plan["initial_gains"]},
-    })  # fmt: skip
+    try:
+        recorder = SessionRecorder(db, {
+            "device": settings["device"], "controller": settings["controller"],
+            "family": settings["family"], "rate_hz": settings["rate_hz"],
+            "planned_duration_s": settings["duration_s"], "trajectory": plan["description"],
+            "patient_id": settings["patient_id"],
+            "settings": {**settings, "initial_gains": plan["initial_gains"]},
+        })  # fmt: skip
+    except Exception as exc:
+        device.close()
+        done.put(("error", f"{type(exc).__name__}: {exc}"))
+        return
     done.put(("started", recorder.session_id))
     recorder.set_gain_names(gain_names(plan["controller"]))
     recorder.mark_start()
@@ -168,6 +287,120 @@ def _session_main(
         device.close()
 
 
+class _Worker:
+    """A session process with its controls, feed and queues (made together: a multiprocessing
+    event or queue reaches a child only when the child is started)."""
+
+    def __init__(self, warm: bool) -> None:
+        ctx = multiprocessing.get_context("spawn")
+        self.events: dict[str, Any] = {k: ctx.Event() for k in ("stop", "estop", "paused")}
+        self.feed: Any = ctx.Queue(maxsize=5000)
+        self.done: Any = ctx.Queue()
+        self.jobs: Any = ctx.Queue()
+        self.ready: Any = ctx.Event()  # set when the warm-up is over
+        self.proc: Any = ctx.Process(
+            target=_session_main,
+            args=(self.events["stop"], self.events["estop"], self.events["paused"], self.feed,
+                  self.done, self.jobs, self.ready, warm),
+            name="imrac-session",  # not a daemon: it starts the recorder's writer process
+        )  # fmt: skip
+        self.proc.start()
+
+    def dismiss(self, grace_s: float = 0.5) -> None:
+        """End a process that has not been given a session (no device, no record open)."""
+        if self.proc.is_alive():
+            self.jobs.put(None)  # read between warm-up steps and while waiting
+            self.proc.join(grace_s)
+        if self.proc.is_alive():
+            self.proc.terminate()  # mid warm-up step
+            self.proc.join(5.0)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join(5.0)
+
+
+class _Standby:
+    """At most one warm session process per server process, kept while an app is served."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._served = 0  # applications in their lifespan
+        self._worker: _Worker | None = None
+        self._exit_hook = False
+
+    @property
+    def process(self) -> Any:
+        """The standby's process, or None."""
+        return None if self._worker is None else self._worker.proc
+
+    def open(self) -> None:
+        """An application starts being served: prepare a standby."""
+        with self._lock:
+            self._served += 1
+            self._prepare()
+
+    def close(self) -> None:
+        """An application stops being served; the last one dismisses the standby."""
+        with self._lock:
+            self._served = max(0, self._served - 1)
+            worker = self._worker if self._served == 0 else None
+            if worker is not None:
+                self._worker = None
+        if worker is not None:
+            worker.dismiss()
+
+    def shutdown(self) -> None:
+        """At the interpreter's exit (multiprocessing would otherwise wait for the standby)."""
+        with self._lock:
+            self._served = 0
+            worker, self._worker = self._worker, None
+        if worker is not None:
+            worker.dismiss()
+
+    def replenish(self) -> None:
+        """After a session: prepare the next one's process (while an app is served)."""
+        with self._lock:
+            self._prepare()
+
+    def take(self) -> _Worker | None:
+        """The standby for a session (alive, warm or still warming up), or None."""
+        with self._lock:
+            worker, self._worker = self._worker, None
+        if worker is not None and not worker.proc.is_alive():
+            worker.dismiss()
+            return None
+        return worker
+
+    def _prepare(self) -> None:
+        if self._served > 0 and self._worker is None:
+            self._worker = _Worker(warm=True)
+            if not self._exit_hook:
+                # Registered after multiprocessing's own exit handler (imported by the start
+                # above), so it runs first: that handler joins non-daemon children.
+                atexit.register(self.shutdown)
+                self._exit_hook = True
+
+
+_STANDBY = _Standby()
+
+
+def serve_with_standby(app: Any) -> None:
+    """Keep a warm session process while ``app`` (a FastAPI/Starlette application) is served:
+    prepared when its lifespan starts, dismissed when it ends."""
+    inner = app.router.lifespan_context
+
+    @contextlib.asynccontextmanager
+    async def lifespan(a: Any) -> AsyncIterator[Any]:
+        _STANDBY.open()
+        try:
+            async with inner(a) as state:
+                yield state
+        finally:
+            _STANDBY.close()
+
+    app.router.lifespan_context = lifespan
+
+
 @dataclass
 class LiveSession:
     """A run in progress (or finished), seen from the web server."""
@@ -178,6 +411,8 @@ class LiveSession:
     error: str | None = None
     estop_requested_t: float | None = None
     loop_t0_monotonic: float | None = None
+    startup_s: float | None = None  # from start() to the process's "started"
+    standby: str = "none"  # the process it ran in: "ready", "warming" (a standby) or "none"
     feed: deque[dict[str, Any]] = field(default_factory=lambda: deque(maxlen=2000))
     _seq: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -201,30 +436,53 @@ class LiveSession:
             return [x for x in self.feed if x["seq"] > seq]
 
     def start(self, settings: dict[str, Any], db: str, timeout_s: float = 60.0) -> None:
-        """Spawn the loop process; return once it has opened the device and the record."""
-        ctx = multiprocessing.get_context("spawn")
-        self._events = {k: ctx.Event() for k in ("stop", "estop", "paused")}
-        feed: Any = ctx.Queue(maxsize=5000)
-        done: Any = ctx.Queue()
-        self._proc = ctx.Process(
-            target=_session_main,
-            args=(settings, db, self._events["stop"], self._events["estop"],
-                  self._events["paused"], feed, done),
-            name="imrac-session",  # not a daemon: it starts the recorder's writer process
-        )  # fmt: skip
-        self._proc.start()
-        try:
-            kind, value = done.get(timeout=timeout_s)
-        except queue.Empty:
-            self._proc.kill()
-            raise RuntimeError("the session process did not start") from None
+        """Hand the settings to the standby process (or spawn one); return once it has opened
+        the device and the record."""
+        t_begin = time.monotonic()
+        worker = _STANDBY.take()
+        if worker is None:
+            worker = _Worker(warm=False)
+        else:
+            self.standby = "ready" if worker.ready.is_set() else "warming"
+        self._proc, self._events = worker.proc, worker.events
+        worker.jobs.put((settings, db))
+        kind, value = self._wait_started(worker.done, t_begin + timeout_s)
+        self.startup_s = round(time.monotonic() - t_begin, 3)
         if kind != "started":
             self._ended.set()
+            _STANDBY.replenish()
             raise RuntimeError(str(value))
         self.session_id = int(value)
-        threading.Thread(target=self._drain, args=(feed, done), daemon=True).start()
+        threading.Thread(target=self._drain, args=(worker.feed, worker.done), daemon=True).start()
+
+    def _wait_started(self, done: Any, deadline: float) -> tuple[str, Any]:
+        while True:
+            try:
+                kind, value = done.get(timeout=0.1)
+                return str(kind), value
+            except queue.Empty:
+                pass
+            if not self._proc.is_alive():
+                try:  # what it said last may still be in the pipe
+                    kind, value = done.get(timeout=0.5)
+                    return str(kind), value
+                except queue.Empty:
+                    return "error", "the session process ended before it started"
+            if time.monotonic() > deadline:
+                self._proc.kill()
+                self._proc.join(5.0)
+                return "error", "the session process did not start"
 
     def _drain(self, feed: Any, done: Any) -> None:
+        try:
+            self._follow(feed, done)
+        finally:
+            # The run is over: prepare the next session's process now, not during the run (its
+            # warm-up would take CPU from the control loop).
+            _STANDBY.replenish()
+            self._ended.set()
+
+    def _follow(self, feed: Any, done: Any) -> None:
         while True:
             try:
                 x = feed.get(timeout=0.05)
@@ -244,7 +502,6 @@ class LiveSession:
             except queue.Empty:
                 if not self._proc.is_alive():
                     self.error = self.error or "the session process ended unexpectedly"
-                    self._ended.set()
                     return
                 continue
             # The feed's last samples may still be in flight behind the outcome.
@@ -263,7 +520,6 @@ class LiveSession:
             else:
                 self.error = str(value)
             self._proc.join(timeout=10)
-            self._ended.set()
             return
 
     def stop(self) -> None:
