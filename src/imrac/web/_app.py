@@ -9,6 +9,7 @@ would leave the patient's range of motion is refused before anything moves.
 """
 
 import contextlib
+import dataclasses
 import math
 import secrets
 import threading
@@ -29,7 +30,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from ..store import engine_for, export_session, list_sessions, load_session
 from ._live import LiveSession
-from ._models import LoginAttempt, Patient, User, WebSession
+from ._models import Design, LoginAttempt, Patient, User, WebSession
 
 __all__ = ["create_app", "hash_password"]
 
@@ -80,6 +81,49 @@ class CampaignIn(BaseModel):
     seed: int = Field(default=0, ge=0)
 
 
+class DesignIn(BaseModel):
+    family: str = Field(default="amiri2023", pattern="^amiri20(19|23)$")
+    amplitude_pct: float = Field(default=50.0, ge=5.0, le=100.0)
+    stride_s: float = Field(default=2.5, ge=1.0, le=6.0)
+    method: str = Field(default="pso", pattern="^(pso|ga|de)$")
+    seed: int = Field(default=0, ge=0, le=2**31)
+    name: str = Field(default="", max_length=200)
+
+
+class DesignUpload(BaseModel):
+    controller: dict[str, Any]
+    name: str = Field(default="", max_length=200)
+
+
+def design_summary(d: Design) -> dict[str, Any]:
+    """A stored design as the page shows it: gains, where they come from, their figures."""
+    import json
+
+    spec = json.loads(d.spec)
+    prov = spec.get("provenance", {})
+    fig = prov.get("figures", {})
+    joints = {}
+    for j, js in spec["joints"].items():
+        f = fig.get("joints", {}).get(j, {})
+        joints[j] = {
+            "gains": js["gains"], "rates": js.get("rates", {}),
+            "pole_radius": f.get("pole_radius"), "gain_margin_db": f.get("gain_margin_db"),
+            "phase_margin_deg": f.get("phase_margin_deg"),
+        }  # fmt: skip
+    rates = fig.get("rates", {})
+    return {
+        "id": d.id, "patient_id": d.patient_id, "created_at": d.created_at,
+        "name": d.name or spec.get("name", ""), "law": spec["law"], "rate_hz": spec["rate_hz"],
+        "models_digest": d.models_digest, "joints": joints,
+        "provenance": {
+            "method": prov.get("method"), "seed": prov.get("seed"), "date": prov.get("date"),
+            "imrac_version": prov.get("imrac_version"), "objective": prov.get("objective"),
+            "adaptation_c": rates.get("chosen_c"),
+            "adaptation_helps": rates.get("adaptation_helps"),
+        },
+    }  # fmt: skip
+
+
 class SessionIn(BaseModel):
     patient_id: int
     controller: str = Field(
@@ -92,6 +136,7 @@ class SessionIn(BaseModel):
     strides: int | None = Field(default=None, ge=1, le=2000)
     device: str = Field(default="virtual", max_length=200)
     family: str = Field(default="amiri2023", pattern="^amiri20(19|23)$")
+    design_id: int | None = Field(default=None, ge=1, le=2**31)
 
 
 def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
@@ -259,7 +304,75 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
         s.commit()
         return p.to_dict()
 
+    # ---------------------------------------------------------------- designs
+
+    @app.get("/api/patients/{patient_id}/designs")
+    def designs(patient_id: int, auth: Auth, s: DB) -> list[dict[str, Any]]:
+        visible_patient(s, auth[0], patient_id)
+        q = select(Design).where(Design.patient_id == patient_id).order_by(Design.id)
+        return [design_summary(d) for d in s.scalars(q)]
+
+    @app.get("/api/designs/{design_id}/file")
+    def design_file(design_id: int, auth: Auth, s: DB) -> Response:
+        d = s.get(Design, design_id)
+        if d is None:
+            raise HTTPException(404, f"no design {design_id}")
+        visible_patient(s, auth[0], d.patient_id)
+        return Response(d.spec, media_type="application/json", headers={
+            "Content-Disposition": f'attachment; filename="controller-{d.id}.json"'})  # fmt: skip
+
+    def store_design(s: Session, patient_id: int, spec: Any, name: str) -> dict[str, Any]:
+        d = Design(patient_id=patient_id, created_at=time.time(), name=name,
+                   spec=spec.to_json(), models_digest=spec.digest)  # fmt: skip
+        s.add(d)
+        s.commit()
+        return design_summary(d)
+
+    @app.post("/api/patients/{patient_id}/designs/upload", status_code=201)
+    def upload_design(patient_id: int, body: DesignUpload, user: Mutating, s: DB
+                      ) -> dict[str, Any]:  # fmt: skip
+        physio(user)
+        visible_patient(s, user, patient_id)
+        from ..experiments import ControllerSpec, SpecError
+
+        try:
+            spec = ControllerSpec.from_dict(body.controller)
+        except SpecError as exc:
+            raise HTTPException(422, f"controller file: {exc}") from None
+        return store_design(s, patient_id, spec, body.name)
+
+    @app.post("/api/patients/{patient_id}/designs", status_code=202)
+    def start_design(patient_id: int, body: DesignIn, user: Mutating, s: DB) -> dict[str, Any]:
+        """Design IMRAC for this patient's session settings (a background job)."""
+        physio(user)
+        visible_patient(s, user, patient_id)
+        from .. import __version__
+        from ..experiments import DesignSettings, GaitExperiment, design_controller, design_settings
+
+        cfg = GaitExperiment(family=body.family, dt=1.0 / rate_hz, stride_s=body.stride_s,
+                             amplitude=body.amplitude_pct / 100.0)  # fmt: skip
+        settings: DesignSettings = dataclasses.replace(
+            design_settings(cfg), method=body.method, seed=body.seed
+        )
+
+        def run(job: dict[str, Any]) -> dict[str, Any]:
+            def progress(msg: str) -> None:
+                job["message"] = msg
+
+            spec = design_controller(cfg.joint_models(), settings, version=__version__,
+                                     progress=progress).spec  # fmt: skip
+            with make_session() as s2:
+                return store_design(s2, patient_id, spec, body.name)
+
+        job_id = background("design", {**body.model_dump(), "patient_id": patient_id}, None, run)
+        return {"job_id": job_id, "status": "running"}
+
     # --------------------------------------------------------------- sessions
+
+    from ._live import serve_with_standby
+
+    # While served, a warm session process waits for the next session (docs/web.md, start-up).
+    serve_with_standby(app)
 
     @app.post("/api/sessions", status_code=201)
     def start_session(body: SessionIn, user: Mutating, s: DB) -> dict[str, Any]:
@@ -267,13 +380,24 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
         p = visible_patient(s, user, body.patient_id)
         if p.archived:
             raise HTTPException(409, "this patient is archived")
+        design = None
+        if body.design_id is not None:
+            d = s.get(Design, body.design_id)
+            if d is None or d.patient_id != p.id:
+                raise HTTPException(422, f"no design {body.design_id} for patient {p.id}")
+            if body.controller not in ("imrac", "pd"):
+                raise HTTPException(422, "a design is the controller of imrac (or pd: fixed)")
+            import json
+
+            design = json.loads(d.spec)
         with lock:
             cur = live["current"]
             if cur is not None and cur.running:
                 raise HTTPException(409, "a session is already running: stop it first")
-            ls = _start(body, p, db, rate_hz)
+            ls = _start(body, p, db, rate_hz, design)
             live["current"] = ls
-        return {"session_id": ls.session_id, "status": "running"}
+        return {"session_id": ls.session_id, "status": "running",
+                "startup_s": ls.startup_s, "standby": ls.standby}  # fmt: skip
 
     def _live_or_404() -> LiveSession:
         cur = live["current"]
@@ -473,10 +597,11 @@ def _check_rom(body: PatientIn) -> None:
         raise HTTPException(422, "range of motion: the lower limit must be below the upper")
 
 
-def _start(body: SessionIn, p: Patient, db: str, rate_hz: float) -> LiveSession:
+def _start(body: SessionIn, p: Patient, db: str, rate_hz: float,
+           design: dict[str, Any] | None = None) -> LiveSession:  # fmt: skip
     """Validate against the patient's range of motion (nothing moves if refused), then start
-    the loop process."""
-    from ..experiments import ExperimentError
+    the loop process; ``design`` is a stored controller file's content for imrac/pd."""
+    from ..experiments import ExperimentError, SpecError
     from ..hw.device import DeviceSpecError, parse_device_spec
     from ..trajectories import TrajectoryError
     from ._live import build_plan
@@ -492,7 +617,9 @@ def _start(body: SessionIn, p: Patient, db: str, rate_hz: float) -> LiveSession:
         **body.model_dump(), "duration_s": duration, "rate_hz": rate_hz, "patient_id": p.id,
         "hip_deg": [p.hip_min_deg, p.hip_max_deg], "knee_deg": [p.knee_min_deg, p.knee_max_deg],
     }  # fmt: skip
-    if body.controller in ("imrac", "pd"):
+    if design is not None:
+        settings["controller_spec"] = design
+    elif body.controller in ("imrac", "pd"):
         # The designed IMRAC for the family's models at this rate and amplitude, from the
         # design cache (designed once, here, not in the loop process): the loop process gets
         # the controller file's content, so it starts as fast as for any other controller.
@@ -508,7 +635,7 @@ def _start(body: SessionIn, p: Patient, db: str, rate_hz: float) -> LiveSession:
     except TrajectoryError as exc:
         # Refused before anything moves: the walk would leave this patient's range of motion.
         raise HTTPException(422, f"refused: {exc}") from None
-    except ExperimentError as exc:
+    except (ExperimentError, SpecError) as exc:
         raise HTTPException(422, str(exc)) from None
     ls = LiveSession(p.id)
     try:

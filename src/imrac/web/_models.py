@@ -11,7 +11,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 from ..store._schema import metadata
 
-__all__ = ["Base", "LoginAttempt", "Patient", "User", "WebSession"]
+__all__ = ["Base", "Design", "LoginAttempt", "Patient", "User", "WebSession"]
 
 
 class Base(DeclarativeBase):
@@ -80,3 +80,17 @@ class LoginAttempt(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     key: Mapped[str] = mapped_column(String(300), index=True)
     at: Mapped[float] = mapped_column(Float)
+
+
+class Design(Base):
+    """A controller file stored for a patient (``imrac design`` or designed here): its JSON
+    text, as the file holds it, so the session that applies it runs exactly that."""
+
+    __tablename__ = "designs"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    patient_id: Mapped[int] = mapped_column(ForeignKey("patients.id"), index=True)
+    created_at: Mapped[float] = mapped_column(Float)
+    name: Mapped[str] = mapped_column(String(200), default="")
+    spec: Mapped[str] = mapped_column(Text)
+    models_digest: Mapped[str] = mapped_column(String(32))

@@ -80,7 +80,71 @@ async function select(p) {
   $("history-patient").textContent = `of ${p.name}`;
   for (const li of $("patients").children) li.classList.toggle("selected", Number(li.dataset.id) === p.id);
   await loadHistory("history");
+  await loadDesigns();
 }
+
+function fmtGains(g) { return Object.entries(g).map(([k, v]) => `${k} ${Number(v).toPrecision(4)}`).join(", "); }
+
+async function loadDesigns() {
+  if (patientId === null || !$("design-list")) return;
+  const list = await api("GET", `/api/patients/${patientId}/designs`);
+  const body = $("design-list").querySelector("tbody");
+  body.replaceChildren();
+  const sel = $("design-select");
+  for (const o of [...sel.options]) if (o.value) o.remove();
+  for (const d of list) {
+    const tr = document.createElement("tr");
+    const zmax = Math.max(d.joints.hip.pole_radius ?? NaN, d.joints.knee.pole_radius ?? NaN);
+    const pm = Math.min(d.joints.hip.phase_margin_deg ?? NaN, d.joints.knee.phase_margin_deg ?? NaN);
+    const pv = d.provenance;
+    const adapt = pv.adaptation_c === null || pv.adaptation_c === undefined ? "—"
+      : `c = ${pv.adaptation_c}${pv.adaptation_helps ? "" : " (no gain over fixed)"}`;
+    const cells = [d.id, d.name || "—", d.law, fmtGains(d.joints.hip.gains), fmtGains(d.joints.knee.gains),
+      Number.isFinite(zmax) ? zmax.toFixed(4) : "—", Number.isFinite(pm) ? pm.toFixed(1) : "—", adapt,
+      `${pv.method || "file"}, seed ${pv.seed ?? "—"}, ${pv.date || ""}, imrac ${pv.imrac_version || "?"}, models ${d.models_digest}, ${d.rate_hz} Hz`];
+    for (const c of cells) { const td = document.createElement("td"); td.textContent = String(c); tr.append(td); }
+    const td = document.createElement("td"); const a = document.createElement("a");
+    a.href = `/api/designs/${d.id}/file`; a.textContent = "download"; td.append(a); tr.append(td);
+    body.append(tr);
+    const o = document.createElement("option"); o.value = String(d.id);
+    o.textContent = `#${d.id} ${d.name || d.law}`; sel.append(o);
+  }
+  $("designs-patient").textContent = list.length ? `(${list.length})` : "";
+}
+
+$("design-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  if (patientId === null) { say("select a patient first"); return; }
+  const f = formData(ev.target), s = formData($("session-form"));
+  const body = { name: f.name, method: f.method, seed: f.seed ?? 0, stride_s: s.stride_s,
+    amplitude_pct: s.amplitude_pct };
+  $("design-start").disabled = true;
+  try {
+    const r = await api("POST", `/api/patients/${patientId}/designs`, body);
+    for (;;) {
+      await new Promise((res) => setTimeout(res, 1000));
+      const j = await api("GET", `/api/jobs/${r.job_id}`);
+      $("design-progress").textContent = j.message || "designing…";
+      if (j.status !== "running") {
+        $("design-progress").textContent = j.status === "done" ? "designed" : `failed: ${j.error}`;
+        break;
+      }
+    }
+    await loadDesigns();
+  } catch (e) { say(e.message); }
+  finally { $("design-start").disabled = false; }
+});
+
+$("design-upload").addEventListener("change", async (ev) => {
+  const file = ev.target.files[0];
+  if (!file || patientId === null) return;
+  try {
+    const controller = JSON.parse(await file.text());
+    await api("POST", `/api/patients/${patientId}/designs/upload`, { controller, name: file.name });
+    say(`stored ${file.name}`); await loadDesigns();
+  } catch (e) { say(`controller file: ${e.message}`); }
+  ev.target.value = "";
+});
 
 $("patient-form").addEventListener("submit", async (ev) => {
   ev.preventDefault();
@@ -103,10 +167,17 @@ $("session-form").addEventListener("submit", async (ev) => {
   if (patientId === null) { say("select a patient first"); return; }
   const body = formData(ev.target); body.patient_id = patientId;
   if (body.strides === null) delete body.strides;
+  if (body.design_id === "") delete body.design_id; else body.design_id = Number(body.design_id);
+  // Start-up takes a second or two (more on a busy machine): say so, and no second click.
+  const start = $("start");
+  start.disabled = true; say("starting the session…");
   try {
     const r = await api("POST", "/api/sessions", body);
-    buffer = []; seq = 0; fault(""); say(`session ${r.session_id} running`);
+    buffer = []; seq = 0; fault("");
+    const took = typeof r.startup_s === "number" ? ` (started in ${r.startup_s.toFixed(1)} s)` : "";
+    say(`session ${r.session_id} running${took}`);
   } catch (e) { say(e.message); }
+  finally { start.disabled = false; }
 });
 
 for (const [id, path] of [["pause", "pause"], ["resume", "resume"], ["stop", "stop"]]) {
