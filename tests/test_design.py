@@ -131,21 +131,20 @@ def test_one_plan_drives_the_simulator_and_the_realtime_loop_alike(
     designed: ControllerSpec,
 ) -> None:
     """The plan's controller gives the same first 100 commands in the simulator's batched
-    step and in the real-time loop's one-sample step."""
+    step (``simulate_loop``: state (batch, joints)) and in the real-time loop's call
+    (``run_realtime``: ``initial_state((4,))``, ``step(state, r (4,), y (4,))``)."""
     plan = plan_session(designed, Exercise(duration_s=1.0, amplitude=0.5))
     ctrl = plan.controller
     ref = plan.reference[:100]
     rng = np.random.default_rng(0)
     meas = ref + rng.normal(0, 1e-3, ref.shape)
-    s_batch = ctrl.initial_state((1, 4))
-    states = [c.initial_state(()) for c in ctrl.controllers]
+    s_sim = ctrl.initial_state((1, 4))
+    s_rt = ctrl.initial_state((4,))
     for k in range(100):
-        u_b, s_batch = ctrl.step(s_batch, ref[k][None, :], meas[k][None, :])
-        u_rt = []
-        for i, c in enumerate(ctrl.controllers):
-            u, states[i] = c.step(states[i], float(ref[k, i]), float(meas[k, i]))
-            u_rt.append(float(u))
-        np.testing.assert_array_equal(np.asarray(u_b)[0], u_rt)
+        u_sim, s_sim = ctrl.step(s_sim, ref[k][None, :], meas[k][None, :])
+        u_rt, s_rt = ctrl.step(s_rt, ref[k], meas[k])
+        np.testing.assert_array_equal(np.asarray(u_sim)[0], np.asarray(u_rt))
+    assert np.any(np.asarray(u_rt) != 0.0)
 
 
 def test_names_mean_what_the_docs_say(designed: ControllerSpec) -> None:

@@ -2222,6 +2222,21 @@ def _claims_2019(exps: Mapping[str, _Experiment]) -> list[dict[str, Any]]:
                     values={"imrac_mrac": pairs},
                 )
             )
+            if DESIGNED in st:
+                # The same claim for IMRAC designed by imrac (not the paper's controller).
+                pd_ = {m: [st[DESIGNED][joint][m], st["mrac"][joint][m]] for m in STAT_METRICS}
+                ok_d = all(_inf(a) < _inf(b) for a, b in pd_.values())
+                rows.append(
+                    _claim_row(
+                        "2019-imrac-below-mrac", joint, f"{on}; {CONTROLLER_LABEL[DESIGNED]}",
+                        ok_d,
+                        "; ".join(f"{m.upper()} {_fmt(a)} vs {_fmt(b)}"
+                                  for m, (a, b) in pd_.items()),
+                        "IMRAC designed by imrac below MRAC in all three" if ok_d
+                        else "IMRAC designed by imrac not below MRAC in all three",
+                        values={"imrac_mrac": pd_},
+                    )
+                )  # fmt: skip
             ae = {c: st[c][joint]["ae"] for c in ("mrac", "imrac")}
             over = [
                 CONTROLLER_LABEL[c] for c, v in ae.items() if v is None or v > PAPER_2019_AE_BOUND
