@@ -129,11 +129,9 @@ def build_config(args: argparse.Namespace) -> GaitExperiment:
     rates = _rates(args.rates) if args.rates else None
     options = None
     if args.robust:
-        from .adaptive import AdaptiveOptions
-        from .tuning import default_bounds
+        from .experiments import robust_options
 
-        box = default_bounds("pd" if args.plant == "amiri2023" else "pid")
-        options = AdaptiveOptions.robust(box.lower, box.upper)
+        options = robust_options(args.plant)
     kw: dict[str, Any] = {}
     if options is not None:
         kw["options"] = options

@@ -130,11 +130,9 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
         # On a worn device the MIT rule runs with its robust modifications by default: the
         # plain rule lets Λ drift on the quantised loop until the derivative gain chatters
         # (IMRAC-ZN faults on overspeed after ~38 s at half amplitude; docs/adaptive.md).
-        from .adaptive import AdaptiveOptions
-        from .tuning import default_bounds
+        from .experiments import robust_options
 
-        box = default_bounds("pd" if family == "amiri2023" else "pid")
-        kw["options"] = AdaptiveOptions.robust(box.lower, box.upper)
+        kw["options"] = robust_options(family)
     from .cli_experiment import ExperimentUsageError, joint_model_args
 
     try:

@@ -203,11 +203,9 @@ def perturbed_legs(spec: CampaignSpec, factors: FloatArray) -> list[LegParams]:
 def _experiment(spec: CampaignSpec) -> GaitExperiment:
     kw: dict[str, Any] = {}
     if spec.robust:
-        from ..adaptive import AdaptiveOptions
-        from ..tuning import default_bounds
+        from ..experiments import robust_options
 
-        box = default_bounds("pd" if spec.family == "amiri2023" else "pid")
-        kw["options"] = AdaptiveOptions.robust(box.lower, box.upper)
+        kw["options"] = robust_options(spec.family)
     if spec.design is not None:
         from ..experiments import ControllerSpec
 

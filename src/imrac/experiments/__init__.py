@@ -21,6 +21,7 @@ from ._gait import (
     designed_spec,
     joint_controllers,
     parse_controllers,
+    robust_options,
     run_gait_experiment,
 )
 from ._plan import Exercise, SessionPlan, exercise_references, plan_session
@@ -54,5 +55,6 @@ __all__ = [
     "models_digest",
     "parse_controllers",
     "plan_session",
+    "robust_options",
     "run_gait_experiment",
 ]

@@ -69,6 +69,7 @@ __all__ = [
     "designed_spec",
     "joint_controllers",
     "parse_controllers",
+    "robust_options",
     "run_gait_experiment",
 ]
 
@@ -356,6 +357,16 @@ def _user_model(cfg: GaitExperiment, model: JointModel) -> ReferenceModel | None
 
 
 _DESIGNS: dict[tuple[Any, ...], ControllerSpec] = {}
+
+
+def robust_options(family: str) -> AdaptiveOptions:
+    """The robust MIT rule (:meth:`AdaptiveOptions.robust`) with the family's default gain box
+    as projection: what ``imrac run`` and the clinic use by default and ``--robust`` selects
+    in ``experiment gait`` and ``campaign`` (the one place these options are assembled)."""
+    from ..tuning._objective import default_bounds
+
+    box = default_bounds("pd" if family == "amiri2023" else "pid")
+    return AdaptiveOptions.robust(box.lower, box.upper)
 
 
 def design_settings(cfg: GaitExperiment) -> DesignSettings:

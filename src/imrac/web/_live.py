@@ -69,30 +69,28 @@ def build_plan(settings: dict[str, Any]) -> dict[str, Any]:
     Raises ``TrajectoryError`` when the walk would leave the patient's range of motion and
     ``ExperimentError``/``SpecError`` for unusable controller settings — before anything moves.
     """
-    from ..adaptive import AdaptiveOptions
     from ..experiments import (
         ControllerSpec,
         Exercise,
         GaitExperiment,
         controller_spec,
         plan_session,
+        robust_options,
     )
     from ..runtime.safety import SafetyConfig
     from ..trajectories import RangeOfMotion
-    from ..tuning import default_bounds
 
     rom = RangeOfMotion.from_deg(hip_deg=tuple(settings["hip_deg"]),
                                  knee_deg=tuple(settings["knee_deg"]))  # fmt: skip
     dt = 1.0 / settings["rate_hz"]
     amp = settings["amplitude_pct"] / 100.0
-    box = default_bounds("pd" if settings["family"] == "amiri2023" else "pid")
     design = None
     if settings.get("controller_spec") is not None:
         design = ControllerSpec.from_dict(settings["controller_spec"])
     cfg = GaitExperiment(
         family=settings["family"], controllers=(settings["controller"],), dt=dt,
         stride_s=settings["stride_s"], amplitude=amp, duration_s=settings["duration_s"],
-        options=AdaptiveOptions.robust(box.lower, box.upper), design=design,
+        options=robust_options(settings["family"]), design=design,
     )  # fmt: skip
     spec = controller_spec(cfg, settings["controller"])
     plan = plan_session(spec, Exercise(
