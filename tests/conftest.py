@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
 
 import numpy as np
@@ -14,6 +16,7 @@ from imrac.plants import PRESETS, JointModel
 # designed IMRAC of a (models, loop) pair is computed once per run, not once per command,
 # and never read from (or written to) the developer's own ~/.cache.
 os.environ["IMRAC_CACHE_DIR"] = tempfile.mkdtemp(prefix="imrac-test-cache-")
+atexit.register(shutil.rmtree, os.environ["IMRAC_CACHE_DIR"], True)
 
 
 @pytest.fixture(params=sorted(PRESETS))

@@ -354,7 +354,7 @@ class ControllerSpec:
         }
 
     def to_json(self) -> str:
-        """Human-readable JSON (sorted keys within sections, two-space indent)."""
+        """Human-readable JSON (the sections in :meth:`to_dict` order, two-space indent)."""
         return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
 
     @classmethod
