@@ -6,8 +6,11 @@
 // firmware_logic.{h,cpp}, plain C++ that tests/test_firmware_sketch.py compiles on the host and
 // checks against the Python model src/imrac/hw/firmware_model.py.
 //
-// Build: arduino-cli compile --fqbn arduino:avr:mega firmware/imrac_exo
-// Flash: arduino-cli upload -p /dev/ttyACM0 --fqbn arduino:avr:mega firmware/imrac_exo
+// Build: make -C firmware (Debian's gcc-avr, avr-libc and arduino-core-avr; see firmware/Makefile)
+//   gives firmware/build/imrac_exo.elf and .hex, checks their size against the budgets, and
+//   builds the simavr harness firmware/build/imrac_simavr that the tests run the ELF in.
+// Flash (the Mega's stk500v2 bootloader, over USB):
+//   avrdude -p atmega2560 -c wiring -P /dev/ttyACM0 -b 115200 -D -U flash:w:firmware/build/imrac_exo.hex:i
 //
 // Joints, in protocol order k = 0..3: left hip, left knee, right hip, right knee.
 //
