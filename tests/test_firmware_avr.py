@@ -1,0 +1,328 @@
+"""The real firmware, built for the ATmega2560 and run in simavr (firmware/sim/imrac_simavr.c).
+
+Everything is timed in simulated MCU cycles (16,000 per ms); no assertion depends on the wall
+clock. Each test boots a fresh MCU (20 ms of simulated time before the first period).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import struct
+import subprocess
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import pytest
+
+from imrac.hw.protocol import (
+    Command,
+    Fault,
+    FrameReader,
+    Heartbeat,
+    Packet,
+    ProtocolError,
+    Status,
+    encode,
+)
+
+from .firmware_build import (
+    CYCLES_PER_MS,
+    FIRMWARE_DIR,
+    FirmwareBuild,
+    Harness,
+    TickReply,
+    build_firmware,
+)
+
+pytestmark = pytest.mark.firmware
+
+PERIOD = CYCLES_PER_MS  # a 1 kHz control period
+DUTY = (100, 0, 200, 255)
+DIRECTION = (0, 1, 0, 1)
+
+
+@pytest.fixture(scope="module")
+def build() -> FirmwareBuild:
+    return build_firmware()
+
+
+class Link:
+    """A harness plus the host's side of the wire: sequence numbers and a frame reader."""
+
+    def __init__(self, build: FirmwareBuild, *, min_edge_cycles: int = 80) -> None:
+        self.harness = Harness(build, min_edge_cycles=min_edge_cycles)
+        self.reader = FrameReader()
+        self.seq = 0
+        self.received: list[Packet | ProtocolError] = []
+
+    def frame(self, msg: Command | Heartbeat) -> tuple[int, bytes]:
+        self.seq += 1
+        return self.seq, encode(msg, self.seq)
+
+    def tick(
+        self,
+        data: bytes = b"",
+        *,
+        cycles: int = PERIOD,
+        end: Sequence[int] | None = None,
+        estop: bool = False,
+    ) -> tuple[TickReply, list[Packet | ProtocolError]]:
+        reply = self.harness.tick(cycles, end=end, estop=estop, data=data)
+        got = self.reader.feed(reply.data)
+        self.received += got
+        return reply, got
+
+    def statuses(self, got: Sequence[Packet | ProtocolError]) -> list[Status]:
+        assert not [g for g in got if isinstance(g, ProtocolError)], got
+        out = []
+        for g in got:
+            assert isinstance(g, Packet) and isinstance(g.message, Status), g
+            out.append(g.message)
+        return out
+
+    def exchange(
+        self, msg: Command | Heartbeat, periods: int = 3, *, end: Sequence[int] | None = None
+    ) -> Status:
+        """Send one frame, run `periods` periods; exactly one STATUS, acknowledging it, back."""
+        seq, data = self.frame(msg)
+        got: list[Packet | ProtocolError] = []
+        for i in range(periods):
+            got += self.tick(data if i == 0 else b"", end=end)[1]
+        (status,) = self.statuses(got)
+        assert status.ack_seq == seq
+        return status
+
+    def close(self) -> None:
+        assert self.harness.close() == 0, self.harness.stderr_text()
+
+
+@pytest.fixture
+def link(build: FirmwareBuild) -> Iterator[Link]:
+    lk = Link(build)
+    yield lk
+    lk.close()
+
+
+def signed(duty: Sequence[int], direction: Sequence[int]) -> list[float]:
+    return [(-d if r else d) / 255 for d, r in zip(duty, direction, strict=True)]
+
+
+# ---- build ------------------------------------------------------------------------------------
+
+
+def test_build_products(build: FirmwareBuild) -> None:
+    for path in (build.elf, build.hex, build.harness):
+        assert path.is_file() and path.stat().st_size > 0, path
+    head = build.elf.read_bytes()[:20]
+    assert head[:4] == b"\x7fELF"
+    assert struct.unpack_from("<H", head, 18)[0] == 83  # EM_AVR
+    assert build.hex.read_text().startswith(":")
+
+
+@pytest.mark.parametrize("source", ["imrac_exo.ino", "firmware_logic.cpp", "protocol.cpp"])
+def test_sketch_warnings_are_errors(build: FirmwareBuild, tmp_path: Path, source: str) -> None:
+    """The Makefile compiles the sketch's own files with -Wall -Wextra -Werror: a copy with an
+    unused parameter (a -Wextra warning) added to one of them does not build."""
+    sketch = tmp_path / "imrac_exo"
+    shutil.copytree(FIRMWARE_DIR / "imrac_exo", sketch)
+    with open(sketch / source, "a") as f:
+        f.write("\nvoid imrac_injected_probe(int unused_probe_parameter) {}\n")
+    obj = tmp_path / "build" / "sketch" / f"{source}.o"
+    make = ["make", "-s", "-C", str(FIRMWARE_DIR), f"SKETCH_DIR={sketch}"]
+    make += [f"BUILD={tmp_path / 'build'}", str(obj)]
+    proc = subprocess.run(make, capture_output=True, text=True, check=False)
+    assert proc.returncode != 0, proc.stdout + proc.stderr
+    assert "unused_probe_parameter" in proc.stderr and "-Werror" in proc.stderr, proc.stderr
+    assert not obj.exists()
+
+
+def test_size_within_budgets(build: FirmwareBuild) -> None:
+    makefile = (FIRMWARE_DIR / "Makefile").read_text()
+    budgets = dict(re.findall(r"^(FLASH_BUDGET|RAM_BUDGET) := (\d+)$", makefile, re.M))
+    flash_budget, ram_budget = int(budgets["FLASH_BUDGET"]), int(budgets["RAM_BUDGET"])
+    out = subprocess.run(
+        ["avr-size", "-A", str(build.elf)], capture_output=True, text=True, check=True
+    ).stdout
+    sections = {m[1]: int(m[2]) for m in re.finditer(r"^(\.\w+)\s+(\d+)", out, re.M)}
+    flash = sections[".text"] + sections[".data"]
+    ram = sections[".data"] + sections[".bss"]
+    assert 0 < flash <= flash_budget <= 256 * 1024
+    assert 0 < ram <= ram_budget <= 8 * 1024
+    size = subprocess.run(
+        ["make", "-s", "-C", str(FIRMWARE_DIR), "size"], capture_output=True, text=True, check=True
+    ).stdout
+    assert f"flash {flash} B" in size and f"static RAM {ram} B" in size, size
+
+
+# ---- the harness itself -----------------------------------------------------------------------
+
+
+def test_harness_rejects_a_bad_op_and_a_bad_elf(build: FirmwareBuild, tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [str(build.harness), "--boot-ms", "1", str(build.elf)],
+        input=b"X",
+        capture_output=True,
+        check=False,
+    )
+    assert proc.returncode == 2 and b"bad op" in proc.stderr and proc.stdout == b""
+    bogus = tmp_path / "bogus.elf"
+    bogus.write_bytes(b"not an elf")
+    for elf in (bogus, tmp_path / "missing.elf"):
+        proc = subprocess.run(
+            [str(build.harness), str(elf)], input=b"", capture_output=True, check=False
+        )
+        assert proc.returncode == 2 and b"cannot load" in proc.stderr, proc.stderr
+
+
+def test_harness_timeline_and_stats(link: Link) -> None:
+    boot = 20 * CYCLES_PER_MS
+    r1, _ = link.tick(cycles=1000)
+    r2, _ = link.tick(cycles=PERIOD)
+    # The period ends at the first instruction boundary at or after its nominal end.
+    assert boot + 1000 <= r1.cycle < boot + 1000 + 8
+    assert boot + 1000 + PERIOD <= r2.cycle < boot + 1000 + PERIOD + 8
+    assert r1.first_tx_cycle is None and r1.data == b"" and r1.pc_hits == 0
+    link.exchange(Heartbeat(), end=(4, 0, 0, -4))
+    stats = link.harness.stats()
+    assert stats["edges"] == 8
+    vectors = stats["vectors"]
+    assert isinstance(vectors, dict)
+    # INT4/INT5 (encoder 0), PCINT2 (encoder 3, raised by the harness), USART0 RX and UDRE.
+    for v in ("5", "6", "11", "25", "26"):
+        assert vectors[v]["count"] > 0 and vectors[v]["max_cycles"] > 0, (v, vectors)
+    assert vectors["25"]["count"] == len(encode(Heartbeat(), 1))
+
+
+def test_uart_input_beyond_the_fifo_is_queued_not_dropped(link: Link) -> None:
+    """300 bytes in one request: more than simavr's 64-entry input FIFO and than one period
+    carries at 1 Mbaud. The harness feeds the rest on XON, in later periods, and the UART
+    receives every byte (one USART0_RX interrupt each).
+
+    The firmware itself cannot keep up with a sustained 1 Mbaud stream (its loop consumes a byte
+    in ~300-500 cycles, the line brings one per 176 in simavr): bytes beyond its 64-byte ring
+    buffer are lost there, so this uses empty frames (delimiters) and checks the firmware only
+    afterwards."""
+    data = bytes(300)
+    _, got = link.tick(data)
+    for _ in range(4):
+        got += link.tick()[1]
+    assert got == []
+    vectors = link.harness.stats()["vectors"]
+    assert isinstance(vectors, dict)
+    assert vectors["25"]["count"] == len(data)  # USART0_RX_vect
+    link.exchange(Heartbeat())
+
+
+def test_count_pc_counts_loop_passes(build: FirmwareBuild) -> None:
+    nm = subprocess.run(["avr-nm", str(build.elf)], capture_output=True, text=True, check=True)
+    symbols = {}
+    for line in nm.stdout.splitlines():
+        fields = line.split()
+        if len(fields) == 3:
+            symbols[fields[2]] = int(fields[0], 16)
+    addr = symbols["loop"]
+    with Harness(build, count_pc=addr) as h:
+        hits = [h.tick(PERIOD).pc_hits for _ in range(3)]
+    assert all(n > 0 for n in hits), hits
+
+
+# ---- behaviour of the firmware ------------------------------------------------------------------
+
+
+def test_heartbeat_gets_exactly_one_status(link: Link) -> None:
+    status = link.exchange(Heartbeat(), periods=5)
+    assert status.faults & Fault.WATCHDOG  # no COMMAND yet
+    assert status.counts == (0, 0, 0, 0)
+    assert status.duty == (0, 0, 0, 0)
+
+
+def test_command_sets_duty_and_direction(link: Link) -> None:
+    seq, frame = link.frame(Command(duty=DUTY, direction=DIRECTION, enable=True))
+    r0, got0 = link.tick(frame)
+    assert r0.first_tx_cycle is not None
+    # The STATUS for it starts within the period it arrived in; the outputs follow by the end
+    # of the next period, and the period after that is driven at the commanded duty throughout.
+    r1, got1 = link.tick()
+    assert r1.duty == DUTY and r1.direction == DIRECTION and r1.led == 0
+    r2, got2 = link.tick()
+    (status,) = link.statuses(got0 + got1 + got2)
+    assert status.ack_seq == seq
+    assert not status.faults & (Fault.WATCHDOG | Fault.ESTOP)
+    assert status.duty == DUTY and status.direction == DIRECTION
+    assert r2.duty == DUTY and r2.direction == DIRECTION
+    assert r2.mean_duty == pytest.approx(signed(DUTY, DIRECTION), abs=1e-6)
+
+    link.exchange(Command(duty=DUTY, direction=DIRECTION, enable=False), periods=2)
+    r, _ = link.tick()
+    assert r.duty == (0, 0, 0, 0) and r.mean_duty == (0.0, 0.0, 0.0, 0.0)
+
+
+# The encoder ISRs take ~210 cycles each (stats() measures them): edges closer than that, on
+# all encoders together, are more than the firmware can count. The tests stay well below.
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_encoder_counts_both_ways(link: Link, k: int) -> None:
+    pos = [0, 0, 0, 0]
+    for delta, periods in ((+37, 1), (-50, 1), (+100, 2)):
+        pos[k] += delta
+        link.tick(end=pos, cycles=periods * PERIOD)
+        assert link.exchange(Heartbeat()).counts == tuple(pos)
+
+
+def test_all_encoders_at_once(build: FirmwareBuild) -> None:
+    link = Link(build, min_edge_cycles=1000)
+    target = (100, -100, 250, -250)
+    link.tick(end=target, cycles=40 * PERIOD)  # 700 edges, ~900 cycles apart on average
+    assert link.exchange(Heartbeat()).counts == target
+    # Catching up on a jump (the host moved the joints between periods) at --min-edge-cycles.
+    link.harness.position = [0, 0, 0, 0]
+    link.tick(end=(1, -1, 0, 0), cycles=300 * CYCLES_PER_MS)
+    assert link.exchange(Heartbeat()).counts == (1, -1, 0, 0)
+    assert link.harness.stats()["edges"] == 2 * 700 + 2
+    link.close()
+
+
+def test_watchdog_zeroes_the_outputs_after_50_ms(link: Link) -> None:
+    link.exchange(Command(duty=DUTY, direction=DIRECTION, enable=True), periods=2)
+    # The COMMAND was applied at about t = 1.2 ms; heartbeats do not feed the watchdog.
+    for ms in range(2, 46):
+        r, _ = link.tick(link.frame(Heartbeat())[1] if ms % 10 == 0 else b"")
+        assert r.duty == DUTY, ms
+    for _ in range(46, 56):
+        r, _ = link.tick()
+    assert r.duty == (0, 0, 0, 0) and r.led == 1
+    status = link.exchange(Heartbeat())
+    assert status.faults & Fault.WATCHDOG
+    assert status.duty == (0, 0, 0, 0)
+
+
+def test_estop_zeroes_the_outputs_within_one_period(link: Link) -> None:
+    link.exchange(Command(duty=DUTY, direction=DIRECTION, enable=True), periods=2)
+    assert link.tick()[0].duty == DUTY
+    seq, frame = link.frame(Heartbeat())
+    r, got = link.tick(frame, estop=True)
+    assert r.duty == (0, 0, 0, 0) and r.led == 1
+    got += link.tick(estop=True)[1] + link.tick(estop=True)[1]
+    (status,) = link.statuses(got)
+    assert status.ack_seq == seq and status.faults & Fault.ESTOP
+    assert status.duty == (0, 0, 0, 0)
+
+
+def test_corrupted_command_is_refused(link: Link) -> None:
+    link.exchange(Command(duty=DUTY, direction=DIRECTION, enable=True), periods=2)
+    _, frame = link.frame(Command(duty=(1, 2, 3, 4), direction=(1, 1, 1, 1), enable=True))
+    bad = bytearray(frame)
+    bad[6] ^= 0x5A  # a payload byte; stays non-zero, so the frame still ends at the delimiter
+    assert bad[6] != 0
+    r, got = link.tick(bytes(bad))
+    assert r.duty == DUTY and r.direction == DIRECTION
+    for _ in range(2):
+        r, g = link.tick()
+        got += g
+        assert r.duty == DUTY and r.direction == DIRECTION
+    assert got == []  # no STATUS for a refused frame
+    status = link.exchange(Heartbeat())
+    assert status.faults & (Fault.BAD_CRC | Fault.BAD_FRAME)
+    assert status.duty == DUTY and status.direction == DIRECTION
