@@ -6,7 +6,7 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["number_arg"]
+__all__ = ["number_arg", "seed_arg"]
 
 
 def number_arg(
@@ -38,3 +38,20 @@ def number_arg(
         return v
 
     return conv
+
+
+def seed_arg(text: str) -> int:
+    """An argparse ``type`` for ``--seed``: an integer in [0, 2**32).
+
+    Examples
+    --------
+    >>> seed_arg("7")
+    7
+    """
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be an integer, got {text!r}") from None
+    if not 0 <= v < 2**32:
+        raise argparse.ArgumentTypeError(f"--seed must be in 0..4294967295, got {text!r}")
+    return v

@@ -187,7 +187,7 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     from .hw.transport import LinkError
     from .identify import IdentificationError
     from .identify._excite import ExcitationPlayer, excitation_signal
-    from .runtime.loop import LoopConfig, run_realtime
+    from .runtime.loop import ClockError, LoopConfig, run_realtime
     from .runtime.safety import SafetyConfig, SafetyLayer
 
     try:
@@ -221,7 +221,9 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     lead = round(SETTLE_S / dt)
     u = np.concatenate([np.zeros(lead), u])
     try:
-        device = open_device(args.device)
+        device = open_device(
+            args.device, lockstep=args.clock != "wall", rate_hz=args.rate, seed=args.seed
+        )
     except LinkError as exc:
         raise IdentifyUsageError(str(exc)) from None
     recorder = None
@@ -276,9 +278,13 @@ def _cmd_excite(args: argparse.Namespace) -> int:
             report = run_realtime(
                 device, ExcitationPlayer(u, j, 4, dt, hold=hold, closed_loop=args.closed_loop),
                 np.tile(posture, (u.size, 1)),
-                SafetyLayer(4, SafetyConfig()), LoopConfig(rate_hz=args.rate),
+                SafetyLayer(4, SafetyConfig()), LoopConfig(rate_hz=args.rate, clock=args.clock),
                 recorder=recorder, stop=stop, on_sample=keep,
             )  # fmt: skip
+    except ClockError as exc:
+        if recorder is not None:
+            recorder.close("no_device", {"error": str(exc)})
+        raise IdentifyUsageError(str(exc)) from None
     finally:
         device.close()
     summary = report.to_dict()
@@ -332,14 +338,20 @@ def add_identify_parsers(sub: Any) -> None:
                    help="V (default one 8-bit PWM step)")  # fmt: skip
     e.add_argument("--offset-v", type=float, help="V (default 0; the knee: the amplitude)")
     e.add_argument("--duration", type=number_arg("--duration", 0), default=30.0, help="s")
-    e.add_argument("--rate", type=number_arg("--rate", 0), default=1000.0, help="Hz")
+    e.add_argument("--rate", type=number_arg("--rate", 0, 10_000), default=1000.0, help="Hz")
     e.add_argument("--bit-ms", type=number_arg("--bit-ms", 0), default=200.0, help="PRBS bit, ms")
     e.add_argument("--closed-loop", action="store_true",
                    help="excite about the hold controller's output (for joints that an open-loop"
                         " excitation drives out of range)")  # fmt: skip
     e.add_argument("--knee-hold-deg", type=float, default=20.0,
                    help="knee angle the hold controller keeps, deg")  # fmt: skip
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seed", type=int, default=0, help="signal (and virtual device) seed")
+    e.add_argument(
+        "--clock",
+        choices=["auto", "wall", "device"],
+        default="auto",
+        help="loop time (as imrac run --clock)",
+    )
     e.add_argument("--out", metavar="FILE.csv", help="t_s,voltage_v,angle_rad for identify")
     e.add_argument("--record", metavar="DB", help="also record the session")
     e.add_argument("--json", action="store_true")

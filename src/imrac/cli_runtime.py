@@ -20,7 +20,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from .cli_args import number_arg
+from .cli_args import number_arg, seed_arg
 from .metrics._json import json_value
 
 __all__ = ["EXIT_FAULT", "RuntimeUsageError", "add_runtime_parsers"]
@@ -213,13 +213,18 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
 def _cmd_run(args: argparse.Namespace) -> int:
     from .hw.device import open_device
     from .hw.transport import LinkError
-    from .runtime.loop import LoopConfig, gain_names, run_realtime
+    from .runtime.loop import ClockError, LoopConfig, gain_names, run_realtime
     from .runtime.safety import SafetyLayer
     from .store import SessionRecorder, StoreError
 
     if args.counts_per_rev <= 0:
         raise RuntimeUsageError(f"--counts-per-rev must be positive, got {args.counts_per_rev}")
     plan = _build_run(args, finish=False)
+    if args.seed is not None and plan["kind"] != "virtual":
+        raise RuntimeUsageError(
+            "--seed seeds the in-process virtual device (--device virtual); "
+            "imrac virtual-device takes its own --seed"
+        )
     safety = SafetyLayer(4, plan["safety"])
     if args.realtime:
         try:
@@ -227,14 +232,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         except (OSError, AttributeError) as exc:
             raise RuntimeUsageError(f"--realtime: cannot switch to SCHED_FIFO: {exc}") from None
     # The device first: a port that does not open is bad input, and nothing is recorded.
-    exo = None
-    if plan["kind"] == "virtual" and plan["models"]:
-        from .hw.virtual import VirtualExoskeleton
-
-        # The virtual leg is built from the same (identified) models as the controllers.
-        exo = VirtualExoskeleton(plan["family"], models=plan["models"])
     try:
-        device = open_device(args.device, counts_per_rev=args.counts_per_rev, exo=exo)
+        # A virtual leg is built from the same (identified) models as the controllers, stepped
+        # at the loop's period.
+        device = open_device(
+            args.device, counts_per_rev=args.counts_per_rev, lockstep=args.clock != "wall",
+            rate_hz=args.rate, seed=args.seed or 0, models=plan["models"] or None,
+        )  # fmt: skip
     except LinkError as exc:
         raise RuntimeUsageError(str(exc)) from None
     try:
@@ -283,8 +287,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 recorder.mark_start()
             report = run_realtime(
                 device, plan["controller"], plan["reference"], safety,
-                LoopConfig(rate_hz=args.rate), recorder=recorder, stop=stop, estop=estop,
+                LoopConfig(rate_hz=args.rate, clock=args.clock), recorder=recorder, stop=stop,
+                estop=estop,
             )  # fmt: skip
+        except ClockError as exc:
+            if recorder is not None:
+                recorder.close("no_device", {"error": str(exc)})
+            raise RuntimeUsageError(str(exc)) from None
         finally:
             device.close()
     out = report.to_dict()
@@ -301,11 +310,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(json.dumps(json_value(out), indent=2))
     else:
         pe = report.period_error_us
-        print(
-            f"{report.final_state}: {report.samples} periods at {args.rate:g} Hz on "
-            f"{report.device}; period error p50 {pe['p50']:.0f} µs, p99 {pe['p99']:.0f} µs, "
-            f"max {pe['max']:.0f} µs; missed deadlines {report.missed_deadlines}"
-        )
+        if report.clock == "device":
+            print(f"{report.final_state}: {report.samples} periods at {args.rate:g} Hz on "
+                  f"{report.device}, on the device's simulated time")  # fmt: skip
+        else:
+            print(
+                f"{report.final_state}: {report.samples} periods at {args.rate:g} Hz on "
+                f"{report.device}; period error p50 {pe['p50']:.0f} µs, p99 "
+                f"{pe['p99']:.0f} µs, max {pe['max']:.0f} µs; missed deadlines "
+                f"{report.missed_deadlines}"
+            )
         lat = report.latency_us
         print(f"round trip p50 {lat['p50']:.0f} µs, p99 {lat['p99']:.0f} µs")
         for j in ("hip", "knee"):
@@ -337,11 +351,12 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
         firmware = FirmwareModel(
             watchdog_s=args.watchdog_ms * 1e-3, counts_per_rev=args.counts_per_rev
         )
+        exo = VirtualExoskeleton(args.family, dt=1.0 / args.rate, firmware=firmware,
+                                 seed=args.seed)  # fmt: skip
     except ValueError as exc:
         raise RuntimeUsageError(str(exc)) from None
-    exo = VirtualExoskeleton(args.family, firmware=firmware)
     master, slave, path = open_pty()
-    server = PtyDevice(exo, master, faults)
+    server = PtyDevice(exo, master, faults, lockstep=args.clock == "device")
     # SIGUSR1 toggles the virtual MCU's e-stop input.
     with stop_signals(on_usr1=server.estop_toggle.set) as stop:
         print(path, flush=True)
@@ -468,6 +483,16 @@ def add_runtime_parsers(sub: Any) -> None:
                    help="the papers' MIT rule without the robust modifications")  # fmt: skip
     r.add_argument("--realtime", action="store_true",
                    help="run the loop under SCHED_FIFO (needs the privilege)")  # fmt: skip
+    r.add_argument(
+        "--clock",
+        choices=["auto", "wall", "device"],
+        default="auto",
+        help="loop time: device = a simulated device's own time (lock-step), "
+        "wall = real time; auto (default): device time if the device is simulated",
+    )
+    r.add_argument(
+        "--seed", type=seed_arg, help="seeds the virtual device's noise (--device virtual)"
+    )
     r.add_argument("--record", metavar="DB", help="session store: SQLite path or database URL")
     r.add_argument("--patient-id", type=int, help="patient the session belongs to")
     r.add_argument("--json", action="store_true", help="print one JSON object")
@@ -491,7 +516,20 @@ def add_runtime_parsers(sub: Any) -> None:
                    help="s: the device disappears (pty closed)")  # fmt: skip
     v.add_argument("--mute-at", type=number_arg("--mute-at", 0, strict=False),
                    help="s: the device stops answering")  # fmt: skip
-    v.add_argument("--seed", type=int, default=0)
+    v.add_argument("--seed", type=seed_arg, default=0, help="seeds the noise and random faults")
+    v.add_argument(
+        "--clock",
+        choices=["device", "wall"],
+        default="device",
+        help="device (default): lock-step simulated time, one period per host "
+        "frame, announced by TICK frames; wall: the leg moves in real time",
+    )
+    v.add_argument(
+        "--rate",
+        type=number_arg("--rate", 0, 10_000),
+        default=1000.0,
+        help="Hz: the period one host frame advances in lock-step (the loop's rate)",
+    )
     v.set_defaults(func=_cmd_virtual_device)
 
     y = sub.add_parser("relay", help="Raspberry Pi bridge: Arduino serial <-> PC over TCP")

@@ -15,6 +15,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +31,7 @@ from .protocol import (
     Packet,
     ProtocolError,
     Status,
+    Tick,
     encode,
 )
 from .transport import (
@@ -40,6 +42,9 @@ from .transport import (
     VirtualTransport,
 )
 from .virtual import VirtualExoskeleton
+
+if TYPE_CHECKING:
+    from ..plants._joint import JointModel
 
 FloatArray = NDArray[np.float64]
 
@@ -124,6 +129,14 @@ class Device:
         self.errors: list[ProtocolError] = []
         """Frames from the MCU that failed to decode (bad CRC, bad COBS, ...), in order."""
         self.last_command: Command | None = None
+        self.sim_time_us: int | None = None
+        """The simulated device's time from its latest TICK, µs (None: no TICK yet; a real
+        device never sends one)."""
+        self.sim_period_us: int | None = None
+        """Simulated time one host frame advances, µs (from the TICKs)."""
+        self.tick_ack: int | None = None
+        """``ack_seq`` of the latest TICK: the host frame whose period it ended."""
+        self._pending: list[Measurement] = []
 
     @property
     def description(self) -> str:
@@ -164,26 +177,50 @@ class Device:
         """Keep-alive / status poll (does not refresh the MCU's motor watchdog)."""
         return self.send(Heartbeat())
 
-    def receive(self, timeout_s: float = 0.0) -> list[Measurement]:
-        """STATUS frames received since the last call, as measurements (oldest first).
+    @property
+    def last_seq(self) -> int:
+        """``seq`` of the last frame sent (meaningless before the first)."""
+        return (self._seq - 1) & 0xFFFF
 
-        Waits up to ``timeout_s`` for the first bytes.  Frames that fail to decode are kept
-        in :attr:`errors`; a frame of the wrong direction counts as an error too.
-        """
+    @property
+    def caught_up(self) -> bool:
+        """A simulated device has ended the period of every frame sent (its last TICK
+        acknowledges the last frame): all its replies so far are in."""
+        return self.tick_ack == self.last_seq
+
+    @property
+    def simulated(self) -> bool:
+        """True once the device has sent a TICK: it runs on simulated time."""
+        return self.sim_time_us is not None
+
+    @property
+    def sim_time_s(self) -> float:
+        """The simulated device's time, s (``-inf`` before its first TICK)."""
+        return -math.inf if self.sim_time_us is None else self.sim_time_us * 1e-6
+
+    def pump(self, timeout_s: float = 0.0) -> bool:
+        """Read what has arrived (waiting up to ``timeout_s`` for the first bytes) and keep it
+        for :meth:`receive`; TICK frames update :attr:`sim_time_us` at once.  Returns whether
+        any bytes came."""
         data = self.transport.read(timeout_s)
+        if not data:
+            return False
         now = self._clock()
-        out: list[Measurement] = []
         q = 2.0 * math.pi / self.counts_per_rev
-        for item in self._reader.feed(data) if data else ():
+        for item in self._reader.feed(data):
             if isinstance(item, ProtocolError):
                 self.errors.append(item)
                 continue
             msg = item.message
+            if isinstance(msg, Tick):
+                self.sim_time_us, self.sim_period_us = msg.t_us, msg.period_us
+                self.tick_ack = msg.ack_seq
+                continue
             if not isinstance(msg, Status):
                 self.errors.append(_unexpected(item))
                 continue
             sent = self._sent.pop(msg.ack_seq, None)
-            out.append(
+            self._pending.append(
                 Measurement(
                     angles_rad=np.asarray(msg.counts, dtype=float) * q,
                     status=msg,
@@ -191,6 +228,17 @@ class Device:
                     rtt_s=None if sent is None else now - sent,
                 )
             )
+        return True
+
+    def receive(self, timeout_s: float = 0.0) -> list[Measurement]:
+        """STATUS frames received since the last call, as measurements (oldest first).
+
+        Waits up to ``timeout_s`` for the first bytes (not if some are already kept by
+        :meth:`pump`).  Frames that fail to decode are kept in :attr:`errors`; a frame of the
+        wrong direction counts as an error too.
+        """
+        self.pump(0.0 if self._pending else timeout_s)
+        out, self._pending = self._pending, []
         return out
 
     def close(self) -> None:
@@ -277,6 +325,10 @@ def open_device(
     counts_per_rev: int = 8192,
     clock: Callable[[], float] = time.monotonic,
     exo: VirtualExoskeleton | None = None,
+    lockstep: bool = True,
+    rate_hz: float = 1000.0,
+    seed: int = 0,
+    models: dict[str, JointModel] | None = None,
 ) -> Device:
     """Open the device a ``--device`` string names.
 
@@ -287,9 +339,16 @@ def open_device(
     counts_per_rev : int
         Encoder resolution of the hardware (the virtual device uses its firmware's).
     clock : callable
-        Monotonic seconds; the virtual device's simulated time follows it.
+        Monotonic seconds (round-trip times; the virtual device's time with ``lockstep``
+        off).
     exo : VirtualExoskeleton, optional
         A prepared virtual exoskeleton (``virtual`` only).
+    lockstep : bool
+        ``virtual`` only: advance the exoskeleton one period per host frame and tell the host
+        with a TICK (simulated time, the default); False: its time follows ``clock``.
+    rate_hz, seed, models
+        ``virtual`` without ``exo``: the exoskeleton's period (the loop's rate), the seed of
+        its noise, and joint models replacing the family's (e.g. identified ones).
 
     Raises
     ------
@@ -301,8 +360,10 @@ def open_device(
     kind, opt = parse_device_spec(spec)
     transport: Transport
     if kind == "virtual":
-        exo = exo if exo is not None else VirtualExoskeleton(str(opt["family"]))
-        transport = VirtualTransport(exo, clock)
+        if exo is None:
+            exo = VirtualExoskeleton(str(opt["family"]), dt=1.0 / rate_hz, models=models,
+                                     seed=seed)  # fmt: skip
+        transport = VirtualTransport(exo, None if lockstep else clock)
         counts_per_rev = exo.firmware.counts_per_rev
     elif kind == "serial":
         transport = SerialTransport(str(opt["port"]), int(opt["baud"]))  # type: ignore[call-overload]

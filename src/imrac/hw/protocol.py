@@ -11,7 +11,8 @@ A frame on the wire is ``COBS(version | type | seq | payload | crc16) 0x00``:
 - the whole is COBS-stuffed (:func:`cobs_encode`) so that ``0x00`` only ever delimits frames.
 
 Host → MCU: :class:`Command` (duty and direction per motor, enable flag) and :class:`Heartbeat`.
-MCU → host: :class:`Status` (timestamp, encoder counts, fault flags, applied command). The
+MCU → host: :class:`Status` (timestamp, encoder counts, fault flags, applied command).
+Simulated device → host: :class:`Tick` (its simulated time; a real MCU never sends it). The
 layout is specified in ``docs/protocol.md``; ``firmware/imrac_exo/protocol.cpp`` is the C++
 twin of this module, and both are checked against ``tests/vectors/protocol_vectors.json``.
 
@@ -48,6 +49,7 @@ __all__ = [
     "Packet",
     "ProtocolError",
     "Status",
+    "Tick",
     "cobs_decode",
     "cobs_encode",
     "crc16",
@@ -83,6 +85,7 @@ class MsgType(IntEnum):
     COMMAND = 0x01
     HEARTBEAT = 0x02
     STATUS = 0x81
+    TICK = 0x82
 
 
 class Fault(IntFlag):
@@ -217,8 +220,44 @@ class Status:
         _quad("direction", self.direction, 0, 1)
 
 
-Message: TypeAlias = Command | Heartbeat | Status
-_M = TypeVar("_M", Command, Status)
+@dataclass(frozen=True, slots=True)
+class Tick:
+    """Simulated device → host: its simulated time after a lock-step period (type ``0x82``,
+    14-byte payload).
+
+    A simulated device (the virtual exoskeleton behind a pty, the emulated microcontroller)
+    in lock-step mode advances its time by exactly one period per host frame it receives and
+    then sends a TICK: the host's loop waits for it instead of a wall-clock deadline, so the
+    plant never runs on while the host is descheduled.  Its arrival is how the host learns that
+    the device runs on simulated time.  Real firmware never sends it (and refuses it as an
+    unknown type if it ever receives one).
+
+    Parameters
+    ----------
+    t_us : int
+        The device's simulated time, µs since it started (u64: does not wrap).
+    period_us : int
+        Simulated time one host frame advances (u32), µs; the host's control period must match.
+    ack_seq : int
+        ``seq`` of the host frame whose period this TICK ends (u16): the host knows that every
+        reply to the frames it sent so far has been sent once the TICK of its last one is in.
+    """
+
+    t_us: int
+    period_us: int
+    ack_seq: int
+
+    def __post_init__(self) -> None:
+        for name, v, hi in (
+            ("t_us", self.t_us, 2**64 - 1), ("period_us", self.period_us, 2**32 - 1),
+            ("ack_seq", self.ack_seq, 0xFFFF),
+        ):  # fmt: skip
+            if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= hi:
+                raise ValueError(f"{name} must be an integer in [0, {hi}], got {v!r}")
+
+
+Message: TypeAlias = Command | Heartbeat | Status | Tick
+_M = TypeVar("_M", Command, Status, Tick)
 
 
 @dataclass(frozen=True, slots=True)
@@ -229,7 +268,7 @@ class Packet:
     ----------
     seq : int
         Sequence number, 0..65535.
-    message : Command or Heartbeat or Status
+    message : Command or Heartbeat or Status or Tick
         The message.
     """
 
@@ -237,7 +276,10 @@ class Packet:
     message: Message
 
 
-_PAYLOAD_LEN: Final = {MsgType.COMMAND: 9, MsgType.HEARTBEAT: 0, MsgType.STATUS: 32}
+_PAYLOAD_LEN: Final = {
+    MsgType.COMMAND: 9, MsgType.HEARTBEAT: 0, MsgType.STATUS: 32, MsgType.TICK: 14,
+}  # fmt: skip
+_TICK = struct.Struct("<QIH")
 _STATUS = struct.Struct("<IHH4i8B")
 _COMMAND = struct.Struct("<9B")
 _HEAD = struct.Struct("<BBH")
@@ -400,6 +442,8 @@ def _payload(msg: Message) -> tuple[MsgType, bytes]:
         pairs = [x for d, r in zip(msg.duty, msg.direction, strict=True) for x in (d, r)]
         body = _STATUS.pack(msg.t_us, msg.ack_seq, msg.faults, *msg.counts, *pairs)
         return MsgType.STATUS, body
+    if isinstance(msg, Tick):
+        return MsgType.TICK, _TICK.pack(msg.t_us, msg.period_us, msg.ack_seq)
     raise TypeError(f"not a protocol message: {msg!r}")
 
 
@@ -408,7 +452,7 @@ def encode(msg: Message, seq: int) -> bytes:
 
     Parameters
     ----------
-    msg : Command or Heartbeat or Status
+    msg : Command or Heartbeat or Status or Tick
         The message.
     seq : int
         Sequence number, 0..65535 (the caller increments it modulo 65536).
@@ -454,7 +498,7 @@ def frame_len(msg_type: MsgType) -> int:
     Examples
     --------
     >>> [frame_len(t) for t in MsgType]
-    [17, 8, 40]
+    [17, 8, 40, 22]
     """
     return HEADER_LEN + _PAYLOAD_LEN[msg_type] + CRC_LEN + 2
 
@@ -520,6 +564,9 @@ def decode(frame: bytes) -> Packet:
     msg: Message
     if mtype is MsgType.HEARTBEAT:
         msg = Heartbeat()
+    elif mtype is MsgType.TICK:
+        t_us, period_us, ack = _TICK.unpack(payload)
+        msg = _trusted(Tick, t_us=t_us, period_us=period_us, ack_seq=ack)
     elif mtype is MsgType.COMMAND:
         fields = _COMMAND.unpack(payload)
         flags = fields[8]

@@ -2,7 +2,10 @@
 
 ``imrac virtual-device --pty`` opens a pty pair, prints the slave's path and then behaves like
 the Arduino at the other end of a USB cable: frames in, STATUS frames out, the firmware's
-watchdog, e-stop and fault flags, the leg moving in real time.  Fault injection (corrupted,
+watchdog, e-stop and fault flags.  By default it runs in lock-step on simulated time: each host
+frame advances the leg one period and a TICK frame tells the host the new time (so the host's
+loop runs on the device's time, whatever the load); ``lockstep=False`` moves the leg in real
+time instead.  Fault injection (corrupted,
 dropped and delayed STATUS frames, an encoder glitch, the e-stop input, the device vanishing)
 lets the host's handling of each be tested through the same bytes.
 """
@@ -53,7 +56,7 @@ class FaultInjection:
         Seeds the random faults.
 
     Times count from the first frame the host sends, so a test need not know how long the
-    host takes to start.
+    host takes to start; in lock-step they are simulated time.
     """
 
     corrupt_prob: float = 0.0
@@ -92,7 +95,7 @@ def open_pty() -> tuple[int, int, str]:
 
 
 class PtyDevice:
-    """Serve a :class:`VirtualExoskeleton` on a pty master in real time.
+    """Serve a :class:`VirtualExoskeleton` on a pty master, in lock-step or in real time.
 
     Parameters
     ----------
@@ -101,7 +104,9 @@ class PtyDevice:
         The pty master (non-blocking).
     faults : FaultInjection
     clock : callable
-        Monotonic seconds.
+        Monotonic seconds (real time only).
+    lockstep : bool
+        Simulated time (default): one period per host frame, each followed by a TICK.
     """
 
     def __init__(
@@ -110,10 +115,13 @@ class PtyDevice:
         master_fd: int,
         faults: FaultInjection | None = None,
         clock: Callable[[], float] = time.monotonic,
+        lockstep: bool = True,
     ) -> None:
         self.exo = exo
         self.fd = master_fd
         self.faults = faults or FaultInjection()
+        self.lockstep = bool(lockstep)
+        self._buf = bytearray()
         self._clock = clock
         self._rng = np.random.default_rng(self.faults.seed)
         self._queue: deque[tuple[float, bytes]] = deque()
@@ -162,11 +170,63 @@ class PtyDevice:
             except OSError:
                 return
 
+    def _write(self, frame: bytes) -> None:
+        try:
+            os.write(self.fd, frame)
+        except BlockingIOError:
+            pass  # nobody reads: lost, as on a real line
+        except OSError:
+            return
+
+    def _serve_lockstep(self, stop: threading.Event) -> str:
+        f = self.faults
+        exo = self.exo
+        first: float | None = None  # simulated time of the host's first frame
+        while not stop.is_set():
+            try:
+                ready, _, _ = select.select([self.fd], [], [], 0.05)
+            except InterruptedError:
+                continue
+            if not ready:
+                continue
+            try:
+                data = os.read(self.fd, 4096)
+            except BlockingIOError:
+                continue
+            except OSError:
+                time.sleep(0.01)  # no process has the slave open: wait for the next one
+                continue
+            self._buf += data
+            while (end := self._buf.find(0)) >= 0:
+                frame = bytes(self._buf[: end + 1])
+                del self._buf[: end + 1]
+                if frame == b"\x00":
+                    continue
+                t = exo.t
+                first = t if first is None else first
+                ft = t - first
+                if f.vanish_at_s is not None and ft >= f.vanish_at_s:
+                    return "vanished"
+                self._apply_timed_faults(ft)
+                exo.write(frame)
+                out = exo.read()
+                self.frames_in += 1
+                if f.mute_at_s is None or ft < f.mute_at_s:
+                    self._outgoing(t, out)
+                exo.advance(1)
+                self._flush(exo.t)
+                # The simulated world's clock is not part of the link under test: never
+                # dropped, corrupted or delayed (a muted MCU still lets time pass).
+                self._write(exo.tick_frame(exo.last_seq))
+        return "stopped"
+
     def serve(self, stop: threading.Event) -> str:
         """Run until ``stop`` is set (or the fault plan makes the device vanish).
 
         Returns why it ended: ``"stopped"`` or ``"vanished"``.
         """
+        if self.lockstep:
+            return self._serve_lockstep(stop)
         t0 = self._clock()
         f = self.faults
         first: float | None = None  # the fault plan's time zero: the host's first frame

@@ -182,34 +182,39 @@ class TcpTransport:
 
 
 class VirtualTransport:
-    """The virtual exoskeleton in this process, its simulated time following ``clock``.
+    """The virtual exoskeleton in this process: in lock-step, or following a clock.
 
-    On every call the simulation is first advanced to ``clock()`` (whole periods), so the
-    exoskeleton moves in real time while the host loop runs; with a fake clock it moves in
-    lock-step with the test.
+    Without ``clock`` (the default) it runs in lock-step
+    (:meth:`~imrac.hw.virtual.VirtualExoskeleton.lockstep`): every host frame advances it one
+    period and a TICK reports the new time, so the host's loop runs on simulated time.  With a
+    ``clock`` the simulation is first advanced to ``clock()`` (whole periods) on every call, so
+    it moves in real time (``time.monotonic``) or with a test's fake clock.
 
     Parameters
     ----------
     exo : VirtualExoskeleton, optional
         Default: the 2023 joint models, 1 ms steps, the firmware's defaults.
     clock : callable, optional
-        Seconds, monotonic (default :func:`time.monotonic`).
+        Seconds, monotonic: the exoskeleton's time follows it (no TICKs).
     """
 
     def __init__(
         self,
         exo: VirtualExoskeleton | None = None,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         self.exo = exo if exo is not None else VirtualExoskeleton()
         self._clock = clock
-        self._t0 = clock()
+        self._t0 = clock() if clock is not None else 0.0
         self._closed = False
+        self._out = bytearray()
         self.description = "virtual"
 
     def _catch_up(self) -> None:
         if self._closed:
             raise LinkError("virtual: the device is closed")
+        if self._clock is None:
+            return
         target = self._clock() - self._t0
         periods = math.floor((target - self.exo.t) / self.exo.dt + 1e-9)
         if periods > 0:
@@ -217,10 +222,17 @@ class VirtualTransport:
 
     def write(self, data: bytes) -> None:
         self._catch_up()
-        self.exo.write(data)
+        if self._clock is None:
+            self._out += self.exo.lockstep(data)
+        else:
+            self.exo.write(data)
 
     def read(self, timeout_s: float = 0.0) -> bytes:
         self._catch_up()
+        if self._clock is None:
+            data = bytes(self._out)
+            self._out.clear()
+            return data
         return self.exo.read()
 
     def close(self) -> None:

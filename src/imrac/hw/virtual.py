@@ -1,7 +1,10 @@
 """The virtual exoskeleton: the 4-DoF leg model behind the real wire protocol.
 
 Bytes in (host frames), bytes out (STATUS frames), and simulated time advanced explicitly, so
-the same host code drives it in tests, behind a pseudo-terminal, or over TCP.  The firmware's
+the same host code drives it in tests, behind a pseudo-terminal, or over TCP.  In lock-step
+(:meth:`VirtualExoskeleton.lockstep`, the default of every simulated device) each host frame
+advances the simulation by exactly one period and a TICK tells the host the new time: the host
+then runs on the device's time, whatever its own load.  The firmware's
 behaviour (watchdog, e-stop, enable, bad-frame flags) is :class:`FirmwareModel`; the body is
 :class:`imrac.plants.Exoskeleton` built from the identified joint models (its small-angle
 behaviour is exactly theirs).
@@ -15,7 +18,7 @@ from numpy.typing import NDArray
 from ..plants._joint import JointModel, preset_family
 from ..plants._leg import Exoskeleton, virtual_leg
 from .firmware_model import FirmwareModel
-from .protocol import FrameReader, encode
+from .protocol import FrameReader, ProtocolError, Tick, encode
 
 FloatArray = NDArray[np.float64]
 
@@ -35,6 +38,11 @@ class VirtualExoskeleton:
         Default: 50 ms watchdog, 8192 counts per revolution, 12 V.
     models : dict, optional
         ``{"hip", "knee"}`` joint models replacing the family's (e.g. identified ones).
+    supply_ripple : float
+        Relative standard deviation of the voltage the drivers deliver (supply ripple and
+        H-bridge drop), drawn afresh each period: 1 % by default; 0 for an ideal driver.
+    seed : int
+        Seeds the ripple (:func:`numpy.random.default_rng`): a run is reproducible per seed.
 
     Examples
     --------
@@ -51,7 +59,15 @@ class VirtualExoskeleton:
         dt: float = 1e-3,
         firmware: FirmwareModel | None = None,
         models: dict[str, JointModel] | None = None,
+        supply_ripple: float = 0.01,
+        seed: int = 0,
     ) -> None:
+        if not (np.isfinite(supply_ripple) and 0 <= supply_ripple <= 0.5):
+            raise ValueError(f"supply_ripple must be in [0, 0.5], got {supply_ripple!r}")
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        if not (np.isfinite(dt) and 0 < dt <= 0.1):
+            raise ValueError(f"dt must be in (0, 0.1] s, got {dt!r}")
         models = {**preset_family(family), **(models or {})}
         self._stepper = Exoskeleton(virtual_leg(models["hip"], models["knee"])).discretize(dt)
         self.dt = float(dt)
@@ -60,6 +76,13 @@ class VirtualExoskeleton:
         self._reader = FrameReader()
         self._out = bytearray()
         self._seq = 0
+        self._tick_seq = 0
+        self.last_seq = 0
+        """``seq`` of the last host frame that decoded (what a TICK acknowledges)."""
+        self._lock_buf = bytearray()
+        self._steps = 0
+        self.supply_ripple = float(supply_ripple)
+        self._rng = np.random.default_rng(seed)
         self.t = 0.0
         # Compile the leg's kernels now, not during the first control period.
         self._stepper.step(self._x.copy(), np.zeros((1, 4)))
@@ -72,6 +95,8 @@ class VirtualExoskeleton:
     def write(self, data: bytes) -> None:
         """Bytes from the host; every complete frame is handled at the current time."""
         for item in self._reader.feed(data):
+            if not isinstance(item, ProtocolError):
+                self.last_seq = item.seq
             status = self.firmware.receive(self.t, item, self.angles_rad)
             if status is not None:
                 self._out += encode(status, self._seq)
@@ -87,5 +112,51 @@ class VirtualExoskeleton:
         """Let ``periods`` simulation periods pass with the voltages the firmware applies."""
         for _ in range(periods):
             v = self.firmware.voltage(self.t)[None, :]
+            if self.supply_ripple:
+                v = v * (1.0 + self.supply_ripple * self._rng.standard_normal(v.shape))
             self._x = self._stepper.step(self._x, v)
-            self.t += self.dt
+            # Whole periods counted, time derived: no drift from adding dt a million times.
+            self._steps += 1
+            self.t = self._steps * self.dt
+
+    @property
+    def period_us(self) -> int:
+        """The simulation period, whole µs (what a TICK reports)."""
+        return round(self.dt * 1e6)
+
+    def tick_frame(self, ack_seq: int) -> bytes:
+        """The TICK frame announcing the current simulated time, ending the period of the host
+        frame ``ack_seq``."""
+        frame = encode(Tick(round(self.t * 1e6), self.period_us, ack_seq), self._tick_seq)
+        self._tick_seq = (self._tick_seq + 1) & 0xFFFF
+        return frame
+
+    def lockstep(self, data: bytes) -> bytes:
+        """Lock-step exchange: each complete frame in ``data`` is handled at the current time
+        (its STATUS, if any, is sent), then the simulation advances one period and a TICK with
+        the new time follows.  Bytes of an incomplete frame wait for the rest.
+
+        Returns the bytes for the host (STATUS and TICK frames, in order).
+
+        Examples
+        --------
+        >>> from imrac.hw.protocol import Heartbeat
+        >>> exo = VirtualExoskeleton()
+        >>> [type(p.message).__name__ for p in FrameReader().feed(exo.lockstep(encode(
+        ...     Heartbeat(), 0)))], exo.t
+        (['Status', 'Tick'], 0.001)
+        """
+        self._lock_buf += data
+        out = bytearray()
+        while True:
+            end = self._lock_buf.find(0)
+            if end < 0:
+                return bytes(out)
+            frame = bytes(self._lock_buf[: end + 1])
+            del self._lock_buf[: end + 1]
+            if frame == b"\x00":
+                continue  # an empty frame (a flush): nothing was received
+            self.write(frame)
+            out += self.read()
+            self.advance(1)
+            out += self.tick_frame(self.last_seq)

@@ -1,8 +1,10 @@
 """The fixed-rate control loop: device in, simulation's controller, safety layer, device out.
 
-Every period ``k`` (deadline ``t0 + k T`` on a monotonic clock):
+Every period ``k`` (deadline ``t0 + k T`` on the loop's clock):
 
-1. wait for the deadline (sleep, then spin the last fraction of a millisecond);
+1. wait for the deadline: on wall time (a real device) sleep, then spin the last fraction of a
+   millisecond; on the device's time (a simulated device, :class:`~imrac.runtime.clock.
+   DeviceClock`) wait for the TICK that reaches it;
 2. read every STATUS that arrived; the newest gives the joint angles, its ``ack_seq`` the
    round-trip time of the command it answers; MCU fault bits (its e-stop input, watchdog,
    over-current) become safety faults;
@@ -36,12 +38,15 @@ from ..hw.protocol import Fault as McuFault
 from ..hw.transport import LinkError
 from ..metrics._json import json_value
 from ..metrics._tracking import tracking_metrics
+from .clock import Clock, ClockError, DeviceClock, LoopClock, check_clock_mode
 from .safety import Fault, SafetyLayer
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
     "Clock",
+    "ClockError",
+    "DeviceClock",
     "LoopConfig",
     "Recorder",
     "RunReport",
@@ -49,29 +54,6 @@ __all__ = [
     "gain_names",
     "run_realtime",
 ]
-
-
-class Clock:
-    """Monotonic time and a precise wait: sleep to within ``spin_s`` of the deadline, then spin.
-
-    ``time.sleep`` alone overshoots by 50-100 µs on a loaded Linux box; the spin removes that
-    at the cost of a fraction of a core.
-    """
-
-    def __init__(self, spin_s: float = 3e-4) -> None:
-        self.spin_s = float(spin_s)
-
-    def now(self) -> float:
-        """Seconds, monotonic."""
-        return time.perf_counter()
-
-    def sleep_until(self, deadline: float) -> None:
-        """Return at (or just after) ``deadline``."""
-        remaining = deadline - time.perf_counter()
-        if remaining > self.spin_s:
-            time.sleep(remaining - self.spin_s)
-        while time.perf_counter() < deadline:
-            pass
 
 
 @dataclass(frozen=True)
@@ -83,16 +65,28 @@ class LoopConfig:
     rate_hz : float
         Control rate; the controller's period must be ``1 / rate_hz``.
     startup_timeout_s : float
-        Longest wait for the device's first STATUS before the run is abandoned.
+        Longest wait for the device's first STATUS before the run is abandoned (wall time).
     stop_on_fault : bool
         End the run at the first fault (after commanding zero).
+    clock : {"auto", "wall", "device"}
+        ``auto``: the device's simulated time if it sends TICKs (a simulated device), else
+        wall time; ``device``: simulated time, refused (:class:`ClockError`, before any
+        command) for a device that sends no TICK; ``wall``: wall time whatever the device.
+    pace : float, optional
+        On the device's time, at most this many simulated seconds per wall second (1.0 for
+        a live display); None: as fast as the device goes.
     """
 
     rate_hz: float = 1000.0
     startup_timeout_s: float = 2.0
     stop_on_fault: bool = True
+    clock: str = "auto"
+    pace: float | None = None
 
     def __post_init__(self) -> None:
+        check_clock_mode(self.clock)
+        if self.pace is not None and not (math.isfinite(self.pace) and self.pace > 0):
+            raise ClockError(f"pace must be a positive factor, got {self.pace!r}")
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 10_000):
             raise ValueError(f"rate must be in (0, 10000] Hz, got {self.rate_hz!r}")
         if not (math.isfinite(self.startup_timeout_s) and self.startup_timeout_s > 0):
@@ -141,6 +135,7 @@ class RunReport:
     max_abs_voltage_v: float
     final_state: str
     """``completed``, ``fault``, ``stopped`` (stop request) or ``no_device``."""
+    clock: str
     tracking: dict[str, dict[str, float]]
     stale_periods: int
     rx_errors: int
@@ -243,7 +238,7 @@ def run_realtime(
     safety: SafetyLayer,
     config: LoopConfig | None = None,
     *,
-    clock: Clock | None = None,
+    clock: LoopClock | None = None,
     recorder: Recorder | None = None,
     stop: threading.Event | None = None,
     estop: threading.Event | None = None,
@@ -264,8 +259,9 @@ def run_realtime(
     safety : SafetyLayer
         Guards four joints; every command passes it.
     config : LoopConfig
-    clock : Clock
-        Monotonic time and the wait.
+        Its ``clock`` picks wall or simulated time (see :class:`LoopConfig`).
+    clock : LoopClock, optional
+        A clock to use instead (e.g. a test's fake clock): overrides ``config.clock``.
     recorder : Recorder, optional
         Receives every sample and event.
     stop, estop : threading.Event, optional
@@ -274,14 +270,23 @@ def run_realtime(
     on_sample : callable, optional
         Called with each :class:`Sample` (live plots).
     on_start : callable, optional
-        Called with the clock's time of ``t = 0`` (the first period's deadline).
+        Called with the wall time (``time.perf_counter``) at ``t = 0``.
 
     Returns
     -------
     RunReport
+
+    Raises
+    ------
+    ClockError
+        ``config.clock`` is ``device`` and the device sends no TICK, or a simulated device's
+        period is not the loop's: raised before any command is sent.
     """
     cfg = config or LoopConfig()
-    clock = clock or Clock()
+    explicit_clock = clock is not None
+    # Start-up waits for a device that may not be there: that is wall time, whatever clock
+    # the periods then run on.
+    startup = clock if clock is not None else Clock()
     period = 1.0 / cfg.rate_hz
     ref = np.asarray(reference_rad, dtype=float)
     if ref.ndim != 2 or ref.shape[1] != NUM_MOTORS:
@@ -319,7 +324,7 @@ def run_realtime(
     # between the start-up poll and the first command, and the relay dropped the link.
     gc.collect()
     # Start-up: poll until the device answers, motors off.
-    t_start = clock.now()
+    t_start = startup.now()
     latest: Measurement | None = None
     try:
         while latest is None:
@@ -327,12 +332,40 @@ def run_realtime(
             got = device.receive(timeout_s=0.02)
             if got:
                 latest = got[-1]
-            elif clock.now() - t_start > cfg.startup_timeout_s:
+            elif startup.now() - t_start > cfg.startup_timeout_s:
                 final = "no_device"
                 break
+        if latest is not None and not device.simulated and cfg.clock != "wall":
+            # A simulated device follows its STATUS with a TICK, in the same write; should it
+            # have been read apart, one more poll shows it.  A real device costs this once.
+            device.heartbeat()
+            got = device.receive(timeout_s=0.1)
+            latest = got[-1] if got else latest
     except LinkError as exc:
         final = "no_device"
         safety.fault(0.0, Fault.LINK, str(exc))
+    clock_name = "wall"
+    if explicit_clock:
+        assert clock is not None
+        clock_name = "given"
+    elif latest is not None and device.simulated and cfg.clock != "wall":
+        if device.sim_period_us != round(period * 1e6):
+            device.send_zero()
+            raise ClockError(
+                f"{device.description} is simulated with a {device.sim_period_us} µs period; "
+                f"the loop runs at {cfg.rate_hz:g} Hz ({period * 1e6:g} µs): start the device "
+                "at the loop's rate"
+            )
+        clock = DeviceClock(device, pace=cfg.pace)
+        clock_name = "device"
+    elif latest is not None and cfg.clock == "device":
+        device.send_zero()
+        raise ClockError(
+            f"--clock device needs a simulated device; {device.description} sends no TICK "
+            "(a real device runs on wall time: --clock wall)"
+        )
+    if clock is None:
+        clock = startup
     k = 0
     if latest is not None:
         state = controller.initial_state((NUM_MOTORS,))
@@ -352,9 +385,11 @@ def run_realtime(
         gc_was_on = gc.isenabled()
         gc.freeze()
         gc.disable()
+        if isinstance(clock, DeviceClock):
+            clock.sync()  # every start-up reply in: t = 0 is the device's time now
         t0 = clock.now()
         if on_start is not None:
-            on_start(t0)
+            on_start(time.perf_counter())
         try:
             while k < n_total:
                 deadline = t0 + k * period
@@ -453,6 +488,7 @@ def run_realtime(
         warnings=warnings,
         max_abs_voltage_v=max_v,
         final_state=final,
+        clock=clock_name,
         tracking=_tracking(desired, measured, k),
         stale_periods=stale,
         rx_errors=len(device.errors),

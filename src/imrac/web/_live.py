@@ -140,7 +140,7 @@ def _warm_run(controller: str, family: str) -> None:
 
     settings = {**_WARM_SETTINGS, "controller": controller, "family": family}
     plan = build_plan(settings)
-    device = open_device(settings["device"])
+    device = open_device(settings["device"], rate_hz=settings["rate_hz"])
     try:
         run_realtime(
             device, Pausable(plan["controller"], threading.Event()),
@@ -224,7 +224,7 @@ def _run_session(
 
     try:
         plan = build_plan(settings)
-        device = open_device(settings["device"])
+        device = open_device(settings["device"], rate_hz=settings["rate_hz"])
     except Exception as exc:
         done.put(("error", f"{type(exc).__name__}: {exc}"))
         return
@@ -272,7 +272,9 @@ def _run_session(
     try:
         rep = run_realtime(
             device, Pausable(plan["controller"], paused), plan["reference"],
-            SafetyLayer(4, plan["safety"]), LoopConfig(rate_hz=settings["rate_hz"]),
+            # A simulated device runs on its own time, paced to the wall clock for the live
+            # display: under load the session runs slower than real time, never faults for it.
+            SafetyLayer(4, plan["safety"]), LoopConfig(rate_hz=settings["rate_hz"], pace=1.0),
             recorder=recorder, stop=stop, estop=estop, on_sample=on_sample, on_start=on_start,
         )  # fmt: skip
         out = rep.to_dict()
