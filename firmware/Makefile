@@ -33,6 +33,7 @@ AVR_CC := avr-gcc
 AVR_CXX := avr-g++
 AVR_OBJCOPY := avr-objcopy
 AVR_SIZE := avr-size
+AVR_AR := avr-gcc-ar
 HOST_CC ?= cc
 
 MCU := atmega2560
@@ -40,17 +41,16 @@ F_CPU := 16000000L
 # As the Arduino IDE 1.8.x passes them for arduino:avr:mega (cpu=atmega2560).
 DEFS := -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_MEGA2560 -DARDUINO_ARCH_AVR
 INCS := -I$(CORE_DIR) -I$(VARIANT_DIR)
-COMMON := -mmcu=$(MCU) -Os -g -ffunction-sections -fdata-sections -MMD -MP $(DEFS) $(INCS)
+# -flto as the Arduino IDE (and arduino-mk) use it with gcc > 4.9: smaller and faster code.
+COMMON := -mmcu=$(MCU) -Os -g -flto -ffunction-sections -fdata-sections -MMD -MP $(DEFS) $(INCS)
 CXXSTD := -std=gnu++11 -fno-exceptions -fno-threadsafe-statics
 # The sketch's own files: every warning is an error.
 SKETCH_WARN := -Wall -Wextra -Werror
 # Debian's core (1.8.7) with gcc-avr 5.4: WString.cpp needs DECIMAL_DIG, which that avr-libc's
 # <float.h> lacks; the core is the Arduino IDE's, compiled as the IDE does (-fpermissive, no -Werror).
 CORE_FLAGS := -DDECIMAL_DIG=__DECIMAL_DIG__
-LDFLAGS_AVR := -mmcu=$(MCU) -Os -Wl,--gc-sections
+LDFLAGS_AVR := -mmcu=$(MCU) -Os -g -flto -fuse-linker-plugin -Wl,--gc-sections
 
-SKETCH_SRCS := $(SKETCH_DIR)/imrac_exo.ino $(SKETCH_DIR)/firmware_logic.cpp \
-	$(SKETCH_DIR)/protocol.cpp
 SKETCH_OBJS := $(BUILD)/sketch/imrac_exo.ino.o $(BUILD)/sketch/firmware_logic.cpp.o \
 	$(BUILD)/sketch/protocol.cpp.o
 
@@ -101,7 +101,7 @@ $(BUILD)/core/%.S.o: $(CORE_DIR)/%.S
 
 $(BUILD)/core.a: $(CORE_OBJS)
 	@rm -f $@
-	avr-ar rcs $@ $^
+	$(AVR_AR) rcs $@ $^
 
 $(ELF): $(SKETCH_OBJS) $(BUILD)/core.a
 	$(AVR_CC) $(LDFLAGS_AVR) -o $@ $(SKETCH_OBJS) $(BUILD)/core.a -lm
