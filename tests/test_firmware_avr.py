@@ -218,6 +218,23 @@ def test_uart_input_beyond_the_fifo_is_queued_not_dropped(link: Link) -> None:
     link.exchange(Heartbeat())
 
 
+def test_harness_is_deterministic(build: FirmwareBuild) -> None:
+    """The same requests give the same replies, byte for byte (nothing depends on wall time)."""
+
+    def run() -> list[TickReply]:
+        with Harness(build) as h:
+            frames = [
+                encode(Command(duty=DUTY, direction=DIRECTION, enable=True), 1),
+                encode(Heartbeat(), 2),
+            ]
+            return [
+                h.tick(PERIOD, end=(3 * i, -i, 0, i), data=frames[i % 2] if i < 6 else b"")
+                for i in range(10)
+            ]
+
+    assert run() == run()
+
+
 def test_count_pc_counts_arrivals(build: FirmwareBuild) -> None:
     """--count-pc at USART0_RX_vect (__vector_25): one arrival per received byte."""
     nm = subprocess.run(["avr-nm", str(build.elf)], capture_output=True, text=True, check=True)
