@@ -440,7 +440,7 @@ static void do_tick(void) {
   }
   const uint8_t estop = h[36];
   const uint16_t n = (uint16_t)(h[37] | h[38] << 8);
-  uint8_t data[65536];
+  static uint8_t data[65536];
   if (n && !read_exact(data, n)) die(2, "truncated request (tick data)");
 
   period_t0 = timeline;
