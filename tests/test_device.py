@@ -275,6 +275,7 @@ def test_tcp_round_trip(server: Server) -> None:
         t.close()
 
 
+@pytest.mark.realtime  # a read timeout is wall time: judged by its lower bound only
 def test_tcp_read_timeout_returns_nothing(server: Server) -> None:
     t = TcpTransport("127.0.0.1", server.port)
     try:

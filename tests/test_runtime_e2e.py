@@ -187,7 +187,7 @@ def _status_after(port: str, message: Heartbeat | Command, seq: int) -> Status:
 def test_sigterm_stops_the_motors_before_exit(device: Proc) -> None:
     p = subprocess.Popen(
         [*IMRAC, "run", "--device", f"serial:{device.first_line}", "--controller", "imrac-zn",
-         "--duration", "30", "--json"],
+         "--duration", "600", "--json"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
     )  # fmt: skip
     _started(p)
@@ -196,7 +196,7 @@ def test_sigterm_stops_the_motors_before_exit(device: Proc) -> None:
     stdout, _ = p.communicate(timeout=20)
     assert p.returncode == 0
     out = json.loads(stdout)
-    assert out["final_state"] == "stopped" and 0 < out["samples"] < 30000
+    assert out["final_state"] == "stopped" and 0 < out["samples"] < 600_000
     st = _status_after(device.first_line, Heartbeat(), 7)
     assert st.duty == (0, 0, 0, 0) and st.faults & 0x1 == 0  # no watchdog: zeroed by the host
 
@@ -217,6 +217,7 @@ def _tcp_status(sock: socket.socket, reader: FrameReader, seq: int) -> Status:
 
 
 @pytest.mark.parametrize("device", [("--watchdog-ms", "60000")], indirect=True)
+@pytest.mark.realtime  # the relay is real hardware (a Pi): its PC-silence timeout is wall time
 def test_relay_end_to_end_and_zeroes_on_pc_link_drop(device: Proc) -> None:
     relay = Proc("relay", "--serial", device.first_line, "--listen", "127.0.0.1:0")
     try:
@@ -251,7 +252,7 @@ def test_relay_end_to_end_and_zeroes_on_pc_link_drop(device: Proc) -> None:
 
 def test_sigusr1_is_an_emergency_stop() -> None:
     p = subprocess.Popen(
-        [*IMRAC, "run", "--device", "virtual", "--controller", "imrac-zn", "--duration", "30",
+        [*IMRAC, "run", "--device", "virtual", "--controller", "imrac-zn", "--duration", "600",
          "--json"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
     )  # fmt: skip

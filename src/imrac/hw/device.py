@@ -137,6 +137,7 @@ class Device:
         self.tick_ack: int | None = None
         """``ack_seq`` of the latest TICK: the host frame whose period it ended."""
         self._pending: list[Measurement] = []
+        self._caught_up = True  # nothing sent, nothing to wait for
 
     @property
     def description(self) -> str:
@@ -148,6 +149,7 @@ class Device:
         seq = self._seq
         self._seq = (self._seq + 1) & 0xFFFF
         frame = encode(message, seq)
+        self._caught_up = False
         self._sent[seq] = self._clock()
         while len(self._sent) > 256:  # only recent frames can still be acknowledged
             self._sent.popitem(last=False)
@@ -184,9 +186,10 @@ class Device:
 
     @property
     def caught_up(self) -> bool:
-        """A simulated device has ended the period of every frame sent (its last TICK
-        acknowledges the last frame): all its replies so far are in."""
-        return self.tick_ack == self.last_seq
+        """A simulated device has ended the period of every frame sent (a TICK acknowledging
+        the last frame has arrived since it was sent): all its replies so far are in.  A TICK
+        for another sender's frame (a relay's safe-state command) does not undo it."""
+        return self._caught_up
 
     @property
     def simulated(self) -> bool:
@@ -215,6 +218,8 @@ class Device:
             if isinstance(msg, Tick):
                 self.sim_time_us, self.sim_period_us = msg.t_us, msg.period_us
                 self.tick_ack = msg.ack_seq
+                if msg.ack_seq == self.last_seq:
+                    self._caught_up = True
                 continue
             if not isinstance(msg, Status):
                 self.errors.append(_unexpected(item))
