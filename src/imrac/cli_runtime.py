@@ -351,10 +351,19 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
         firmware = FirmwareModel(
             watchdog_s=args.watchdog_ms * 1e-3, counts_per_rev=args.counts_per_rev
         )
-        exo = VirtualExoskeleton(args.family, dt=1.0 / args.rate, firmware=firmware,
-                                 seed=args.seed)  # fmt: skip
     except ValueError as exc:
         raise RuntimeUsageError(str(exc)) from None
+    exo: Any
+    if args.firmware is not None:
+        exo = _firmware_in_the_loop(args)
+    else:
+        if args.harness is not None:
+            raise RuntimeUsageError("--harness runs --firmware: give the firmware's ELF too")
+        try:
+            exo = VirtualExoskeleton(args.family, dt=1.0 / args.rate, firmware=firmware,
+                                     seed=args.seed)  # fmt: skip
+        except ValueError as exc:
+            raise RuntimeUsageError(str(exc)) from None
     master, slave, path = open_pty()
     server = PtyDevice(exo, master, faults, lockstep=args.clock == "device")
     # SIGUSR1 toggles the virtual MCU's e-stop input.
@@ -368,10 +377,42 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
                     os.close(fd)
                 except OSError:
                     pass
+            if args.firmware is not None:
+                exo.close()
         print(f"virtual-device: {ended} after {exo.t:.3f} s", file=sys.stderr, flush=True)
         # Unplugged, the process stays until it is told to stop, like the one still running.
         stop.wait()
     return 0
+
+
+def _firmware_in_the_loop(args: argparse.Namespace) -> Any:
+    """``virtual-device --firmware ELF``: the real firmware in simavr, checked before start."""
+    from .hw.avr import AvrHarness, FirmwareInTheLoop, HarnessError
+
+    elf = Path(args.firmware)
+    if not elf.is_file():
+        raise RuntimeUsageError(f"--firmware {elf} is not a file (build it: make -C firmware)")
+    with open(elf, "rb") as f:
+        if f.read(4) != b"\x7fELF":
+            raise RuntimeUsageError(f"--firmware {elf} is not an ELF file")
+    # What the firmware binary fixes itself cannot be set here: refuse rather than ignore.
+    if args.clock != "device":
+        raise RuntimeUsageError("--firmware runs lock-step only (the emulated MCU's own time)")
+    if args.watchdog_ms != 50.0:
+        raise RuntimeUsageError(
+            "--watchdog-ms is compiled into the firmware (IMRAC_WATCHDOG_US, 50 ms): "
+            "rebuild it to change it"
+        )
+    if args.glitch_at is not None:
+        raise RuntimeUsageError("--glitch-at is the Python model's fault; not with --firmware")
+    try:
+        harness = AvrHarness(elf, args.harness)
+        return FirmwareInTheLoop(
+            elf, args.family, dt=1.0 / args.rate, seed=args.seed,
+            counts_per_rev=args.counts_per_rev, harness=harness,
+        )  # fmt: skip
+    except (HarnessError, ValueError) as exc:
+        raise RuntimeUsageError(f"--firmware: {exc}") from None
 
 
 # ------------------------------------------------------------------------ imrac relay
@@ -529,6 +570,16 @@ def add_runtime_parsers(sub: Any) -> None:
         type=number_arg("--rate", 0, 10_000),
         default=1000.0,
         help="Hz: the period one host frame advances in lock-step (the loop's rate)",
+    )
+    v.add_argument(
+        "--firmware",
+        metavar="ELF",
+        help="run the real firmware (firmware/build/imrac_exo.elf) in simavr",
+    )
+    v.add_argument(
+        "--harness",
+        metavar="PATH",
+        help="the imrac_simavr binary (default: next to the ELF, or on PATH)",
     )
     v.set_defaults(func=_cmd_virtual_device)
 

@@ -24,8 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .protocol import NUM_MOTORS
-from .virtual import VirtualExoskeleton
+from .virtual import LockStep, VirtualExoskeleton
 
 __all__ = ["FaultInjection", "PtyDevice", "open_pty"]
 
@@ -95,11 +94,12 @@ def open_pty() -> tuple[int, int, str]:
 
 
 class PtyDevice:
-    """Serve a :class:`VirtualExoskeleton` on a pty master, in lock-step or in real time.
+    """Serve a simulated device on a pty master, in lock-step or in real time.
 
     Parameters
     ----------
-    exo : VirtualExoskeleton
+    exo : VirtualExoskeleton or FirmwareInTheLoop
+        The device (in real time: a :class:`VirtualExoskeleton` only).
     master_fd : int
         The pty master (non-blocking).
     faults : FaultInjection
@@ -111,7 +111,7 @@ class PtyDevice:
 
     def __init__(
         self,
-        exo: VirtualExoskeleton,
+        exo: LockStep,
         master_fd: int,
         faults: FaultInjection | None = None,
         clock: Callable[[], float] = time.monotonic,
@@ -126,24 +126,25 @@ class PtyDevice:
         self._rng = np.random.default_rng(self.faults.seed)
         self._queue: deque[tuple[float, bytes]] = deque()
         self.estop_toggle = threading.Event()
+        self._glitched = False
         self.frames_in = 0
         self.frames_out = 0
 
-    def _catch_up(self, t: float) -> None:
-        periods = math.floor((t - self.exo.t) / self.exo.dt + 1e-9)
+    def _catch_up(self, exo: VirtualExoskeleton, t: float) -> None:
+        periods = math.floor((t - exo.t) / exo.dt + 1e-9)
         if periods > 0:
-            self.exo.advance(periods)
+            exo.advance(periods)
 
     def _apply_timed_faults(self, t: float) -> None:
         f = self.faults
-        fw = self.exo.firmware
-        if f.glitch_at_s is not None and t >= f.glitch_at_s and fw.count_offset[0] == 0:
-            fw.count_offset[0] = f.glitch_counts
+        if f.glitch_at_s is not None and t >= f.glitch_at_s and not self._glitched:
+            self._glitched = True
+            self.exo.glitch(0, f.glitch_counts)
         if f.estop_at_s is not None and t >= f.estop_at_s:
-            fw.estop = True
+            self.exo.estop = True
         if self.estop_toggle.is_set():
             self.estop_toggle.clear()
-            fw.estop = not fw.estop
+            self.exo.estop = not self.exo.estop
 
     def _outgoing(self, t: float, data: bytes) -> None:
         f = self.faults
@@ -208,12 +209,10 @@ class PtyDevice:
                 if f.vanish_at_s is not None and ft >= f.vanish_at_s:
                     return "vanished"
                 self._apply_timed_faults(ft)
-                exo.write(frame)
-                out = exo.read()
+                out = exo.step_frame(frame)
                 self.frames_in += 1
                 if f.mute_at_s is None or ft < f.mute_at_s:
                     self._outgoing(t, out)
-                exo.advance(1)
                 self._flush(exo.t)
                 # The simulated world's clock is not part of the link under test: never
                 # dropped, corrupted or delayed (a muted MCU still lets time pass).
@@ -227,6 +226,9 @@ class PtyDevice:
         """
         if self.lockstep:
             return self._serve_lockstep(stop)
+        if not isinstance(self.exo, VirtualExoskeleton):
+            raise TypeError("only the virtual exoskeleton runs in real time")
+        exo = self.exo
         t0 = self._clock()
         f = self.faults
         first: float | None = None  # the fault plan's time zero: the host's first frame
@@ -238,7 +240,7 @@ class PtyDevice:
             t = self._clock() - t0
             if f.vanish_at_s is not None and fault_t(t) >= f.vanish_at_s:
                 return "vanished"
-            self._catch_up(t)
+            self._catch_up(exo, t)
             self._apply_timed_faults(fault_t(t))
             self._flush(t)
             wait = self.exo.dt
@@ -264,16 +266,11 @@ class PtyDevice:
                 first = t
             if f.mute_at_s is not None and fault_t(t) >= f.mute_at_s:
                 continue
-            self._catch_up(t)
+            self._catch_up(exo, t)
             self._apply_timed_faults(fault_t(t))
-            self.exo.write(data)
-            out = self.exo.read()
+            exo.write(data)
+            out = exo.read()
             self.frames_in += out.count(b"\x00")
             self._outgoing(t, out)
             self._flush(t)
         return "stopped"
-
-    def motor_voltages(self) -> list[float]:
-        """Voltages the virtual drivers apply now (V, LH LK RH RK)."""
-        v = self.exo.firmware.voltage(self.exo.t)
-        return [float(x) for x in np.asarray(v).reshape(NUM_MOTORS)]

@@ -2,10 +2,11 @@
 
 Bytes in (host frames), bytes out (STATUS frames), and simulated time advanced explicitly, so
 the same host code drives it in tests, behind a pseudo-terminal, or over TCP.  In lock-step
-(:meth:`VirtualExoskeleton.lockstep`, the default of every simulated device) each host frame
-advances the simulation by exactly one period and a TICK tells the host the new time: the host
-then runs on the device's time, whatever its own load.  The firmware's
-behaviour (watchdog, e-stop, enable, bad-frame flags) is :class:`FirmwareModel`; the body is
+(:meth:`LockStep.lockstep`, the default of every simulated device) each host frame advances the
+simulation by exactly one period and a TICK tells the host the new time: the host then runs on
+the device's time, whatever its own load.  The firmware's behaviour (watchdog, e-stop, enable,
+bad-frame flags) is :class:`FirmwareModel` here, or the real firmware in an emulated
+microcontroller (:class:`imrac.hw.avr.FirmwareInTheLoop`); the body is :class:`VirtualLeg`,
 :class:`imrac.plants.Exoskeleton` built from the identified joint models (its small-angle
 behaviour is exactly theirs).
 """
@@ -13,29 +14,28 @@ behaviour is exactly theirs).
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ..plants._joint import JointModel, preset_family
 from ..plants._leg import Exoskeleton, virtual_leg
 from .firmware_model import FirmwareModel
-from .protocol import FrameReader, ProtocolError, Tick, encode
+from .protocol import FrameReader, ProtocolError, Tick, decode, encode
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["VirtualExoskeleton"]
+__all__ = ["LockStep", "VirtualExoskeleton", "VirtualLeg"]
 
 
-class VirtualExoskeleton:
-    """Four joints (left hip, left knee, right hip, right knee) on a fixed trunk.
+class VirtualLeg:
+    """The body: four joints (left hip, left knee, right hip, right knee) on a fixed trunk,
+    driven by motor voltages held over each period.
 
     Parameters
     ----------
     family : str
         Joint-model family (``"amiri2023"`` or ``"amiri2019"``).
     dt : float
-        Simulation period, s (the motor voltage is held over it, like the PWM driver).
-    firmware : FirmwareModel, optional
-        Default: 50 ms watchdog, 8192 counts per revolution, 12 V.
+        Simulation period, s.
     models : dict, optional
         ``{"hip", "knee"}`` joint models replacing the family's (e.g. identified ones).
     supply_ripple : float
@@ -43,21 +43,12 @@ class VirtualExoskeleton:
         H-bridge drop), drawn afresh each period: 1 % by default; 0 for an ideal driver.
     seed : int
         Seeds the ripple (:func:`numpy.random.default_rng`): a run is reproducible per seed.
-
-    Examples
-    --------
-    >>> from imrac.hw.protocol import Command, FrameReader
-    >>> exo = VirtualExoskeleton()
-    >>> exo.write(encode(Command((0, 0, 0, 0), (0, 0, 0, 0), True), 1))
-    >>> [p.message.ack_seq for p in FrameReader().feed(exo.read())]
-    [1]
     """
 
     def __init__(
         self,
         family: str = "amiri2023",
         dt: float = 1e-3,
-        firmware: FirmwareModel | None = None,
         models: dict[str, JointModel] | None = None,
         supply_ripple: float = 0.01,
         seed: int = 0,
@@ -71,53 +62,77 @@ class VirtualExoskeleton:
         models = {**preset_family(family), **(models or {})}
         self._stepper = Exoskeleton(virtual_leg(models["hip"], models["knee"])).discretize(dt)
         self.dt = float(dt)
-        self.firmware = firmware if firmware is not None else FirmwareModel()
-        self._x = self._stepper.initial_state(1)
-        self._reader = FrameReader()
-        self._out = bytearray()
-        self._seq = 0
-        self._tick_seq = 0
-        self.last_seq = 0
-        """``seq`` of the last host frame that decoded (what a TICK acknowledges)."""
-        self._lock_buf = bytearray()
-        self._steps = 0
         self.supply_ripple = float(supply_ripple)
         self._rng = np.random.default_rng(seed)
-        self.t = 0.0
+        self._x = self._stepper.initial_state(1)
+        self.steps = 0
         # Compile the leg's kernels now, not during the first control period.
         self._stepper.step(self._x.copy(), np.zeros((1, 4)))
+
+    @property
+    def t(self) -> float:
+        """Simulated time, s (whole periods counted, time derived: no drift)."""
+        return self.steps * self.dt
 
     @property
     def angles_rad(self) -> FloatArray:
         """True joint angles (rad), ordered LH, LK, RH, RK."""
         return np.asarray(self._stepper.output(self._x)[0])
 
-    def write(self, data: bytes) -> None:
-        """Bytes from the host; every complete frame is handled at the current time."""
-        for item in self._reader.feed(data):
-            if not isinstance(item, ProtocolError):
-                self.last_seq = item.seq
-            status = self.firmware.receive(self.t, item, self.angles_rad)
-            if status is not None:
-                self._out += encode(status, self._seq)
-                self._seq = (self._seq + 1) & 0xFFFF
+    def step(self, voltage_v: ArrayLike) -> None:
+        """One period with the drivers at ``voltage_v`` (V, LH LK RH RK), ripple added."""
+        v = np.asarray(voltage_v, dtype=float).reshape(1, 4)
+        if self.supply_ripple:
+            v = v * (1.0 + self.supply_ripple * self._rng.standard_normal(v.shape))
+        self._x = self._stepper.step(self._x, v)
+        self.steps += 1
 
-    def read(self) -> bytes:
-        """Bytes waiting for the host (the STATUS frames sent so far)."""
-        data = bytes(self._out)
-        self._out.clear()
-        return data
 
-    def advance(self, periods: int = 1) -> None:
-        """Let ``periods`` simulation periods pass with the voltages the firmware applies."""
-        for _ in range(periods):
-            v = self.firmware.voltage(self.t)[None, :]
-            if self.supply_ripple:
-                v = v * (1.0 + self.supply_ripple * self._rng.standard_normal(v.shape))
-            self._x = self._stepper.step(self._x, v)
-            # Whole periods counted, time derived: no drift from adding dt a million times.
-            self._steps += 1
-            self.t = self._steps * self.dt
+class LockStep:
+    """Lock-step exchange over :meth:`step_frame`, shared by every simulated device.
+
+    A subclass handles one complete host frame at the current time and advances one period
+    (:meth:`step_frame`); this class splits the byte stream into frames and follows each
+    period with its TICK.
+    """
+
+    dt: float
+    last_seq: int
+    """``seq`` of the last host frame that decoded (what a TICK acknowledges)."""
+
+    def __init__(self) -> None:
+        self._tick_seq = 0
+        self._lock_buf = bytearray()
+        self.last_seq = 0
+
+    @property
+    def t(self) -> float:
+        """Simulated time, s."""
+        raise NotImplementedError
+
+    def step_frame(self, frame: bytes) -> bytes:
+        """Handle one complete frame (delimiter included) and advance one period; return the
+        device's bytes for the host."""
+        raise NotImplementedError
+
+    @property
+    def estop(self) -> bool:
+        """The e-stop input (True: pressed, or its wire broken)."""
+        raise NotImplementedError
+
+    @estop.setter
+    def estop(self, pressed: bool) -> None:
+        raise NotImplementedError
+
+    def glitch(self, joint: int, counts: int) -> None:
+        """From now on encoder ``joint`` reads ``counts`` more (a slipped encoder)."""
+        raise NotImplementedError(f"{type(self).__name__} cannot inject an encoder glitch")
+
+    def _note_seq(self, frame: bytes) -> None:
+        try:
+            self.last_seq = decode(frame).seq
+        except ProtocolError:
+            pass  # a frame that does not decode acknowledges nothing new
 
     @property
     def period_us(self) -> int:
@@ -156,7 +171,101 @@ class VirtualExoskeleton:
             del self._lock_buf[: end + 1]
             if frame == b"\x00":
                 continue  # an empty frame (a flush): nothing was received
-            self.write(frame)
-            out += self.read()
-            self.advance(1)
+            out += self.step_frame(frame)
             out += self.tick_frame(self.last_seq)
+
+
+class VirtualExoskeleton(LockStep):
+    """The virtual leg behind the firmware's behaviour (:class:`FirmwareModel`).
+
+    Parameters
+    ----------
+    family : str
+        Joint-model family (``"amiri2023"`` or ``"amiri2019"``).
+    dt : float
+        Simulation period, s (the motor voltage is held over it, like the PWM driver).
+    firmware : FirmwareModel, optional
+        Default: 50 ms watchdog, 8192 counts per revolution, 12 V.
+    models : dict, optional
+        ``{"hip", "knee"}`` joint models replacing the family's (e.g. identified ones).
+    supply_ripple : float
+        Relative standard deviation of the drivers' voltage (see :class:`VirtualLeg`).
+    seed : int
+        Seeds the ripple: a run is reproducible per seed.
+
+    Examples
+    --------
+    >>> from imrac.hw.protocol import Command, FrameReader
+    >>> exo = VirtualExoskeleton()
+    >>> exo.write(encode(Command((0, 0, 0, 0), (0, 0, 0, 0), True), 1))
+    >>> [p.message.ack_seq for p in FrameReader().feed(exo.read())]
+    [1]
+    """
+
+    def __init__(
+        self,
+        family: str = "amiri2023",
+        dt: float = 1e-3,
+        firmware: FirmwareModel | None = None,
+        models: dict[str, JointModel] | None = None,
+        supply_ripple: float = 0.01,
+        seed: int = 0,
+    ) -> None:
+        super().__init__()
+        self.leg = VirtualLeg(family, dt, models, supply_ripple, seed)
+        self.dt = self.leg.dt
+        self.firmware = firmware if firmware is not None else FirmwareModel()
+        self._reader = FrameReader()
+        self._out = bytearray()
+        self._seq = 0
+
+    @property
+    def t(self) -> float:
+        """Simulated time, s."""
+        return self.leg.t
+
+    @property
+    def angles_rad(self) -> FloatArray:
+        """True joint angles (rad), ordered LH, LK, RH, RK."""
+        return self.leg.angles_rad
+
+    @property
+    def estop(self) -> bool:
+        """The e-stop input (True: pressed, or its wire broken)."""
+        return self.firmware.estop
+
+    @estop.setter
+    def estop(self, pressed: bool) -> None:
+        self.firmware.estop = bool(pressed)
+
+    def glitch(self, joint: int, counts: int) -> None:
+        """From now on encoder ``joint`` reads ``counts`` more (a slipped encoder)."""
+        self.firmware.count_offset[joint] = counts
+
+    def write(self, data: bytes) -> None:
+        """Bytes from the host; every complete frame is handled at the current time."""
+        for item in self._reader.feed(data):
+            if not isinstance(item, ProtocolError):
+                self.last_seq = item.seq
+            status = self.firmware.receive(self.t, item, self.angles_rad)
+            if status is not None:
+                self._out += encode(status, self._seq)
+                self._seq = (self._seq + 1) & 0xFFFF
+
+    def read(self) -> bytes:
+        """Bytes waiting for the host (the STATUS frames sent so far)."""
+        data = bytes(self._out)
+        self._out.clear()
+        return data
+
+    def advance(self, periods: int = 1) -> None:
+        """Let ``periods`` simulation periods pass with the voltages the firmware applies."""
+        for _ in range(periods):
+            self.leg.step(self.firmware.voltage(self.t))
+
+    def step_frame(self, frame: bytes) -> bytes:
+        """Handle one frame at the current time, then advance one period (lock-step)."""
+        self.write(frame)
+        out = self.read()
+        self.advance(1)
+        return out
