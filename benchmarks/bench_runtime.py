@@ -8,9 +8,11 @@ Run: ``.venv/bin/python benchmarks/bench_runtime.py`` (``--duration 5`` for a qu
    PATH, the C++ twin (``firmware/imrac_exo/protocol.cpp``, built with ``-O2`` into a temporary
    directory with a small timing driver; host CPU, not the AVR).  Target: encode + decode
    <= 10 us per frame (Python).
-2. The loop: ``imrac run --controller imrac-zn --rate 1000 --duration D --json`` as a subprocess
+2. The loop: ``imrac run --controller imrac-zn --rate 1000 --duration D --clock wall --json``
+   (real time: ``benchmarks/bench_simtime.py`` measures the simulated-time runs) as a subprocess
    against (a) ``--device virtual`` (the exoskeleton simulated in the same process), (b)
-   ``imrac virtual-device --pty`` in another process, through the real serial driver, and (c)
+   ``imrac virtual-device --pty --clock wall`` in another process, through the real serial
+   driver, and (c)
    the same pty behind ``imrac relay`` over TCP on localhost.  The device and relay processes
    are stopped with SIGTERM afterwards.  Targets: p99 period error <= 200 us and no missed
    deadline, on an otherwise idle machine (the load average is printed before and after).
@@ -218,7 +220,7 @@ def run_loop(
             device = "virtual"
         else:
             vd = subprocess.Popen(
-                [*_imrac(), "virtual-device", "--pty"],
+                [*_imrac(), "virtual-device", "--pty", "--clock", "wall"],
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
                 text=True,
@@ -257,6 +259,10 @@ def run_loop(
             f"{rate:g}",
             "--duration",
             f"{duration:g}",
+            # Real-time behaviour is what this measures: the virtual leg in wall time (a
+            # simulated device would otherwise run the loop on its own time).
+            "--clock",
+            "wall",
             "--json",
         ]
         before = _children_cpu_s()

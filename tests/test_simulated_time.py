@@ -307,3 +307,20 @@ def test_help_names_the_clock() -> None:
     r = subprocess.run([sys.executable, "-m", "imrac", "run", "--help"], capture_output=True,
                        text=True, timeout=60)  # fmt: skip
     assert "--clock" in r.stdout and "--seed" in r.stdout
+
+
+def test_extra_start_up_polls_change_nothing() -> None:
+    """A busy host may need more start-up polls before the device answers; each one is a
+    period of the lock-step device with the motors off: the run is the same."""
+    plain, polled = StallingRecorder(0, 0.0), StallingRecorder(0, 0.0)
+    _run(7, plain)
+    plan = _plan()
+    device = open_device("virtual", seed=7)
+    for _ in range(25):
+        device.heartbeat()
+        device.receive()
+    run_realtime(
+        device, plan.controller, plan.reference, SafetyLayer(4, SafetyConfig()), LoopConfig(),
+        recorder=polled,
+    )  # fmt: skip
+    assert np.array_equal(_rows(plain), _rows(polled))

@@ -301,6 +301,7 @@ class FirmwareInTheLoop(LockStep):
         self._estop = False
         self._last_angles = self.leg.angles_rad.copy()
         self.last_reply: TickReply | None = None
+        self._tx = bytearray()  # the MCU's bytes of a frame not complete yet
 
     @property
     def t(self) -> float:
@@ -333,9 +334,18 @@ class FirmwareInTheLoop(LockStep):
         return reply
 
     def step_frame(self, frame: bytes) -> bytes:
-        """The frame into UART0 at the period's start; the period; the MCU's bytes."""
+        """The frame into UART0 at the period's start; the period; the MCU's complete frames.
+
+        A frame the MCU is still sending when the period ends waits for the next period: the
+        TICK that follows must not land inside it (the host would see neither), and the host
+        should not get it before the MCU has finished sending it.
+        """
         self._note_seq(frame)
-        return self.run_period(frame).data
+        self._tx += self.run_period(frame).data
+        end = self._tx.rfind(0) + 1
+        out = bytes(self._tx[:end])
+        del self._tx[:end]
+        return out
 
     def close(self) -> int:
         """Stop the harness."""

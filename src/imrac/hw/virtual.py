@@ -82,7 +82,10 @@ class VirtualLeg:
     def step(self, voltage_v: ArrayLike) -> None:
         """One period with the drivers at ``voltage_v`` (V, LH LK RH RK), ripple added."""
         v = np.asarray(voltage_v, dtype=float).reshape(1, 4)
-        if self.supply_ripple:
+        # Drawn only while a driver is on: periods with every motor off (a host's start-up
+        # polls, however many a busy machine needs) leave the noise stream where it was, so a
+        # run is the same for a seed whatever the load.
+        if self.supply_ripple and v.any():
             v = v * (1.0 + self.supply_ripple * self._rng.standard_normal(v.shape))
         self._x = self._stepper.step(self._x, v)
         self.steps += 1

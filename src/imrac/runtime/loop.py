@@ -388,6 +388,7 @@ def run_realtime(
         if isinstance(clock, DeviceClock):
             clock.sync()  # every start-up reply in: t = 0 is the device's time now
         t0 = clock.now()
+        on_device_time = isinstance(clock, DeviceClock)
         if on_start is not None:
             on_start(time.perf_counter())
         try:
@@ -398,7 +399,9 @@ def run_realtime(
                 if last_start is not None:
                     period_err.append(abs((start - last_start) - period) * 1e6)
                 last_start = start
-                t = start - t0
+                # On the device's time a period is exactly one period: computed, not
+                # differenced (t0 depends on how many start-up polls the device needed).
+                t = k * period if on_device_time else start - t0
                 if stop is not None and stop.is_set():
                     final = "stopped"
                     break
