@@ -1,7 +1,8 @@
 // imrac_simavr: run the exoskeleton firmware's ELF in simavr (1.6), in lock-step with a host
 // process that owns the joint dynamics.
 //
-//   imrac_simavr [--boot-ms 20] [--count-pc 0xADDR] [--min-edge-cycles 80] FIRMWARE.elf
+//   imrac_simavr [--boot-ms 20] [--count-pc 0xADDR] [--min-edge-cycles 80] [--profile FILE]
+//                FIRMWARE.elf
 //
 // The host writes requests on stdin and reads replies on stdout (binary, little-endian, packed);
 // diagnostics go to stderr only (simavr's own messages included). Before the first request the
@@ -13,8 +14,10 @@
 //   position is not start[k] is moved there at the start of the period, one quadrature step per
 //   --min-edge-cycles; then its steps from start[k] to end[k] are spread uniformly over the rest
 //   of the period (step j of m at the middle of the j-th m-th of it); the n bytes are queued for
-//   UART0 (fed to simavr as its 64-entry input FIFO accepts them, XON/XOFF; simavr paces them at
-//   the firmware's baud rate; what is not delivered by the end of the period stays queued); the
+//   UART0 (fed to simavr's 64-entry input FIFO whenever it has room, as a host streaming at the
+//   line rate would; simavr paces them to the firmware at its baud rate, 176 cycles per byte at
+//   1 Mbaud since it counts a parity bit; what is not delivered by the end of the period stays
+//   queued); the
 //   MCU runs `cycles` cycles (on an absolute timeline: the end of period i is the boot length
 //   plus the sum of the cycles so far; an instruction that crosses it ends slightly later).
 // Reply 'R': u8 'R', u64 cycle, f32 mean_duty[4], u8 duty[4], u8 direction[4], u8 led,
@@ -25,7 +28,10 @@
 // Request 'S' (stats): reply u8 'S', u32 len, JSON {"cycles", "edges", "wall_s", "vectors":
 //   {"<vector>": {"count", "total_cycles", "max_cycles"}}} (interrupt entry to reti, from
 //   simavr's per-vector "running" IRQ).
-// Request 'Q' or EOF: exit 0. Bad op or truncated request: exit 2. ELF not loadable: exit 2.
+// Request 'Q' or EOF: exit 0 (with --profile, after writing FILE: one line "0xPC cycles" per
+// instruction address executed, the cycles charged to the instruction at that PC, interrupt
+// entry included; for attributing cycles to functions or lines with avr-addr2line). Bad op or
+// truncated request: exit 2. ELF not loadable: exit 2.
 // MCU stopped (crash, sleep with interrupts off): exit 3.
 //
 // Duty: the Arduino PWM modes of timers 3/4 are not modelled by simavr 1.6, so the duty is read
@@ -124,12 +130,24 @@ static uint64_t total_edges;
 // UART0 input queue (host -> MCU) and output of the current period (MCU -> host).
 static uint8_t *rxq;
 static size_t rxq_len, rxq_head, rxq_cap;
-static int uart_xoff = 1;  // until simavr says the receiver is on and its FIFO has room
+static avr_uart_t *uart0;  // simavr's UART0 (its input FIFO is read to know when it has room)
 static avr_irq_t *uart_in;
 static uint8_t *txbuf;
 static size_t tx_len, tx_cap;
 static uint64_t period_t0;  // nominal start of the current period
 static uint32_t first_tx;
+
+#define PROFILE_WORDS (128u * 1024u)
+static uint64_t *profile;  // --profile: cycles by word address of the instruction
+static const char *profile_path;
+
+static void profile_write(void) {
+  FILE *f = fopen(profile_path, "w");
+  if (!f) return;
+  for (uint32_t w = 0; w < PROFILE_WORDS; ++w)
+    if (profile[w]) fprintf(f, "0x%x %" PRIu64 "\n", 2 * w, profile[w]);
+  fclose(f);
+}
 
 static uint32_t count_pc;
 static int count_pc_on;
@@ -226,20 +244,18 @@ static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param) {
   txbuf[tx_len++] = (uint8_t)value;
 }
 
-static void uart_xon_hook(avr_irq_t *irq, uint32_t value, void *param) {
-  (void)irq;
-  (void)param;
-  if (value) uart_xoff = 0;
-}
-
-static void uart_xoff_hook(avr_irq_t *irq, uint32_t value, void *param) {
-  (void)irq;
-  (void)param;
-  uart_xoff = value ? 1 : 0;
+// simavr 1.6 signals XON only when the firmware reads UCSR0A with its input FIFO empty (as
+// polling code does), so an interrupt-driven receiver would see the queued bytes late: the
+// harness instead feeds the FIFO whenever it has room, as a host streaming at the baud rate would.
+// (simavr paces the FIFO to the firmware at the baud rate either way.)
+static inline int uart_room(void) {
+  const uart_fifo_t *f = &uart0->input;
+  const int full = f->read == ((f->write + 1) & (uart_fifo_fifo_size - 1));
+  return (avr->data[uart0->rxen.reg] & (1u << uart0->rxen.bit)) && !full;
 }
 
 static void uart_feed(void) {
-  while (rxq_head < rxq_len && !uart_xoff) avr_raise_irq(uart_in, rxq[rxq_head++]);
+  while (rxq_head < rxq_len && uart_room()) avr_raise_irq(uart_in, rxq[rxq_head++]);
   if (rxq_head == rxq_len) rxq_head = rxq_len = 0;
 }
 
@@ -314,8 +330,11 @@ static inline void duty_track(void) {
 
 static inline void step(void) {
   if (count_pc_on && avr->pc == count_pc) pc_hits++;
-  if (rxq_len && !uart_xoff) uart_feed();
+  if (rxq_len && uart_room()) uart_feed();
+  const uint32_t pc0 = avr->pc;
+  const uint64_t c0 = avr->cycle;
   const int state = avr_run(avr);
+  if (profile && pc0 < PROFILE_WORDS * 2) profile[pc0 / 2] += avr->cycle - c0;
   if (state == cpu_Done || state == cpu_Crashed)
     die(3, "MCU stopped (state %d) at cycle %" PRIu64 ", pc 0x%x", state, (uint64_t)avr->cycle,
         (unsigned)avr->pc);
@@ -503,7 +522,7 @@ static void do_stats(void) {
 static void usage(void) {
   fprintf(stderr,
           "usage: imrac_simavr [--boot-ms 20] [--count-pc 0xADDR] [--min-edge-cycles 80] "
-          "FIRMWARE.elf\n");
+          "[--profile FILE] FIRMWARE.elf\n");
   exit(2);
 }
 
@@ -521,6 +540,7 @@ int main(int argc, char **argv) {
       {"boot-ms", required_argument, NULL, 'b'},
       {"count-pc", required_argument, NULL, 'p'},
       {"min-edge-cycles", required_argument, NULL, 'm'},
+      {"profile", required_argument, NULL, 'P'},
       {"help", no_argument, NULL, 'h'},
       {NULL, 0, NULL, 0},
   };
@@ -535,6 +555,12 @@ int main(int argc, char **argv) {
       case 'm':
         min_edge_cycles = (uint32_t)parse_num(optarg, "--min-edge-cycles");
         if (!min_edge_cycles) die(2, "--min-edge-cycles must be > 0");
+        break;
+      case 'P':
+        profile_path = optarg;
+        profile = calloc(PROFILE_WORDS, sizeof *profile);
+        if (!profile) die(3, "out of memory");
+        atexit(profile_write);
         break;
       default: usage();
     }
@@ -590,10 +616,10 @@ int main(int argc, char **argv) {
   uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
   avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
                           uart_out_hook, NULL);
-  avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON),
-                          uart_xon_hook, NULL);
-  avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF),
-                          uart_xoff_hook, NULL);
+  for (avr_io_t *io = avr->io_port; io; io = io->next)
+    if (io->kind && !strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0')
+      uart0 = (avr_uart_t *)io;
+  if (!uart0) die(2, "simavr has no UART0");
 
   drive_pin(ESTOP_PORT, ESTOP_BIT, 0);
   for (int k = 0; k < NUM_MOTORS; ++k) encoder_set(k, 0);
