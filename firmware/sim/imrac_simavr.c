@@ -14,10 +14,9 @@
 //   position is not start[k] is moved there at the start of the period, one quadrature step per
 //   --min-edge-cycles; then its steps from start[k] to end[k] are spread uniformly over the rest
 //   of the period (step j of m at the middle of the j-th m-th of it); the n bytes are queued for
-//   UART0 (fed to simavr's 64-entry input FIFO whenever it has room, as a host streaming at the
-//   line rate would; simavr paces them to the firmware at its baud rate, 176 cycles per byte at
-//   1 Mbaud since it counts a parity bit; what is not delivered by the end of the period stays
-//   queued); the
+//   UART0 (sent back to back at the firmware's baud rate from the period's start, or after the
+//   bytes still queued: simavr's byte time, 176 cycles at 1 Mbaud since it counts a parity bit;
+//   what is not delivered by the end of the period stays queued); the
 //   MCU runs `cycles` cycles (on an absolute timeline: the end of period i is the boot length
 //   plus the sum of the cycles so far; an instruction that crosses it ends slightly later).
 // Reply 'R': u8 'R', u64 cycle, f32 mean_duty[4], u8 duty[4], u8 direction[4], u8 led,
@@ -244,10 +243,15 @@ static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param) {
   txbuf[tx_len++] = (uint8_t)value;
 }
 
-// simavr 1.6 signals XON only when the firmware reads UCSR0A with its input FIFO empty (as
-// polling code does), so an interrupt-driven receiver would see the queued bytes late: the
-// harness instead feeds the FIFO whenever it has room, as a host streaming at the baud rate would.
-// (simavr paces the FIFO to the firmware at the baud rate either way.)
+// The host's bytes go on the line back to back at the firmware's baud rate: byte k of a burst is
+// handed to simavr's UART at t0 + k * (its cycles per byte), and simavr makes it readable one byte
+// time after that, as a real UART would. (simavr's own flow control is not used: it signals XON
+// only when the firmware polls UCSR0A with the FIFO empty, and any byte already in its 64-entry
+// FIFO is readable at once, so filling the FIFO ahead would deliver a backlog faster than the
+// line.) If the firmware does not read them, bytes pile up in the FIFO (a real UART would overrun
+// after two); the harness holds back only when the FIFO is full.
+static uint64_t rx_next;  // when the next queued byte goes on the line
+
 static inline int uart_room(void) {
   const uart_fifo_t *f = &uart0->input;
   const int full = f->read == ((f->write + 1) & (uart_fifo_fifo_size - 1));
@@ -255,7 +259,10 @@ static inline int uart_room(void) {
 }
 
 static void uart_feed(void) {
-  while (rxq_head < rxq_len && uart_room()) avr_raise_irq(uart_in, rxq[rxq_head++]);
+  if (avr->cycle < rx_next || !uart_room()) return;
+  avr_raise_irq(uart_in, rxq[rxq_head++]);
+  rx_next = (rx_next + uart0->cycles_per_byte > avr->cycle ? rx_next : avr->cycle) +
+            uart0->cycles_per_byte;
   if (rxq_head == rxq_len) rxq_head = rxq_len = 0;
 }
 
@@ -330,7 +337,7 @@ static inline void duty_track(void) {
 
 static inline void step(void) {
   if (count_pc_on && avr->pc == count_pc) pc_hits++;
-  if (rxq_len && uart_room()) uart_feed();
+  if (rxq_len) uart_feed();
   const uint32_t pc0 = avr->pc;
   const uint64_t c0 = avr->cycle;
   const int state = avr_run(avr);
