@@ -6,9 +6,10 @@ Two builds with the host g++, in the AVR toolchain's dialect (C++11, no exceptio
   (and a seeded random one) are fed to that driver and to :class:`FirmwareModel`; the STATUS
   frames must be byte-identical and the applied duty/direction the same. Hand-written fault
   sequences check that each scenario really exercises what it is named after.
-* the sketch itself, ``imrac_exo.ino``, against the mock core in ``tests/arduino_mock``: it must
-  compile with ``-Wall -Wextra -Werror``, and ``tests/arduino_mock/sketch_smoke.cpp`` runs its
-  ``setup()``/``loop()`` on simulated pins (PWM/direction pins, encoder ISRs, e-stop, watchdog).
+* the sketch itself, ``imrac_exo.ino``, against the mock core and registers in
+  ``tests/arduino_mock``: it must compile with ``-Wall -Wextra -Werror``, and
+  ``tests/arduino_mock/sketch_smoke.cpp`` runs its ``setup()``/``loop()`` on simulated registers
+  (UART0 and its RX/UDRE interrupts, PWM/direction registers, encoder ISRs, e-stop, watchdog).
 """
 
 from __future__ import annotations
@@ -449,5 +450,9 @@ def test_sketch_runs_on_mock_pins(tmp_path: Path) -> None:
 
 def test_single_codec_copy() -> None:
     """The codec lives in the sketch folder (the Arduino IDE builds only that), once."""
-    found = sorted(str(p.relative_to(FIRMWARE)) for p in FIRMWARE.rglob("protocol.*"))
+    found = sorted(
+        str(p.relative_to(FIRMWARE))
+        for p in FIRMWARE.rglob("protocol.*")
+        if "build" not in p.relative_to(FIRMWARE).parts  # make -C firmware's objects
+    )
     assert found == ["imrac_exo/protocol.cpp", "imrac_exo/protocol.h"]

@@ -27,10 +27,10 @@ void FirmwareLogic::update(uint32_t now_us) {
 }
 
 bool FirmwareLogic::feed(uint8_t byte, uint32_t now_us) {
-  update(now_us);
   Message msg;
   const proto::FrameReader::Result r = reader_.feed(byte, &msg);
   if (r == proto::FrameReader::PENDING) return false;
+  update(now_us);  // only here: a byte that completes nothing changes nothing
   if (r == proto::FrameReader::ERROR) {
     pending_ |= reader_.last_error() == proto::ERR_CRC ? proto::FAULT_BAD_CRC
                                                        : proto::FAULT_BAD_FRAME;
@@ -58,25 +58,22 @@ uint16_t FirmwareLogic::faults(uint32_t now_us) const {
 void FirmwareLogic::applied(uint32_t now_us, proto::Motor out[NUM_MOTORS]) const {
   const bool drive = !watchdog_expired(now_us) && !estop_ &&
                      (command_.flags & proto::CMD_FLAG_ENABLE) != 0;
-  for (uint8_t k = 0; k < NUM_MOTORS; ++k) {
-    out[k].duty = drive ? command_.motor[k].duty : 0;
-    out[k].direction = drive ? command_.motor[k].direction : 0;
+  if (drive) {
+    for (uint8_t k = 0; k < NUM_MOTORS; ++k) out[k] = command_.motor[k];
+  } else {
+    for (uint8_t k = 0; k < NUM_MOTORS; ++k) out[k] = proto::Motor();
   }
 }
 
 size_t FirmwareLogic::make_status(uint32_t now_us, const int32_t counts[NUM_MOTORS],
                                   uint8_t* out, size_t cap) {
-  update(now_us);
-  Message msg;
-  msg.type = proto::MSG_STATUS;
-  msg.seq = status_seq_;
-  msg.command = proto::Command();
-  msg.status.t_us = now_us;
-  msg.status.ack_seq = ack_seq_;
-  msg.status.faults = faults(now_us);
-  for (uint8_t k = 0; k < NUM_MOTORS; ++k) msg.status.counts[k] = counts[k];
-  applied(now_us, msg.status.applied);
-  const size_t n = proto::encode(msg, out, cap);
+  proto::Status s;
+  s.t_us = now_us;
+  s.ack_seq = ack_seq_;
+  s.faults = faults(now_us);
+  for (uint8_t k = 0; k < NUM_MOTORS; ++k) s.counts[k] = counts[k];
+  applied(now_us, s.applied);
+  const size_t n = proto::encode_status(status_seq_, s, out, cap);
   if (n == 0) return 0;  // out too small: nothing sent, nothing cleared
   pending_ = 0;
   status_seq_ = static_cast<uint16_t>(status_seq_ + 1);

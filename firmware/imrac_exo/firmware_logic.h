@@ -4,7 +4,7 @@
 // Plain C++11 (no Arduino headers, no STL, no heap, no exceptions), so that the same code builds
 // with avr-g++ inside the sketch and with g++ on the host, where tests/test_firmware_sketch.py
 // checks it against the Python model src/imrac/hw/firmware_model.py. imrac_exo.ino is only the
-// hardware layer around it (pins, interrupts, Serial). Behaviour: docs/protocol.md.
+// hardware layer around it (pins, interrupts, UART0). Behaviour: docs/protocol.md.
 //
 // Time is the MCU clock in microseconds (micros()); it wraps every 2^32 us and all comparisons
 // are done on unsigned differences, so the wrap is harmless.
@@ -50,8 +50,9 @@ class FirmwareLogic {
   // only set BAD_CRC / BAD_FRAME for the next STATUS.
   bool feed(uint8_t byte, uint32_t now_us);
 
-  // Encode the STATUS for the frame feed() just accepted into out[cap] (cap >= MAX_WIRE_LEN),
-  // including the trailing 0x00, with the given encoder counts. Clears the reported BAD_CRC /
+  // Encode the STATUS for the frame feed() just accepted (at the same now_us: feed() did the
+  // update()) into out[cap] (cap >= MAX_WIRE_LEN), including the trailing 0x00, with the given
+  // encoder counts. Clears the reported BAD_CRC /
   // BAD_FRAME flags and advances the STATUS sequence number. Returns the frame length.
   size_t make_status(uint32_t now_us, const int32_t counts[proto::NUM_MOTORS], uint8_t* out,
                      size_t cap);

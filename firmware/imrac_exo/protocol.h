@@ -91,6 +91,10 @@ Error cobs_decode(const uint8_t* in, size_t n, uint8_t* out, size_t cap, size_t*
 // `cap` is too small or the type is unknown. MAX_WIRE_LEN bytes always suffice.
 size_t encode(const Message& msg, uint8_t* out, size_t cap);
 
+// encode() of a STATUS (seq, s), without building a Message: always MAX_WIRE_LEN bytes, or 0 if
+// cap < MAX_WIRE_LEN.
+size_t encode_status(uint16_t seq, const Status& s, uint8_t* out, size_t cap);
+
 // Decode one stuffed frame, with or without its single trailing 0x00.
 Error decode(const uint8_t* frame, size_t n, Message* out);
 
@@ -100,13 +104,22 @@ class FrameReader {
   enum Result { PENDING, MESSAGE, ERROR };
   FrameReader();
   // Feed one byte. MESSAGE: *out holds a decoded message. ERROR: see last_error().
-  // Empty frames (consecutive delimiters) yield PENDING.
-  Result feed(uint8_t byte, Message* out);
+  // Empty frames (consecutive delimiters) yield PENDING. Inline for the common case, a byte
+  // inside a frame being buffered.
+  Result feed(uint8_t byte, Message* out) {
+    if (byte != 0 && !overflow_ && len_ < MAX_FRAME_LEN) {
+      buf_[len_++] = byte;
+      return PENDING;
+    }
+    return feed_rest(byte, out);
+  }
   Error last_error() const { return error_; }
 
  private:
+  Result feed_rest(uint8_t byte, Message* out);
+
   uint8_t buf_[MAX_FRAME_LEN];
-  size_t len_;
+  uint8_t len_;  // <= MAX_FRAME_LEN (64)
   bool overflow_;
   Error error_;
 };
