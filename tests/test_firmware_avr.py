@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from imrac.hw.avr import AvrHarness, TickReply
 from imrac.hw.protocol import (
     Command,
     Fault,
@@ -26,18 +27,12 @@ from imrac.hw.protocol import (
     encode,
 )
 
-from .firmware_build import (
-    CYCLES_PER_MS,
-    FIRMWARE_DIR,
-    FirmwareBuild,
-    Harness,
-    TickReply,
-    build_firmware,
-)
+from .firmware_build import CYCLES_PER_MS, FIRMWARE_DIR, FirmwareBuild, build_firmware, harness
 
 pytestmark = pytest.mark.firmware
 
 PERIOD = CYCLES_PER_MS  # a 1 kHz control period
+BYTE = 176  # cycles per UART byte in simavr 1.6 at 1 Mbaud (it counts a parity bit; 8N1: 160)
 DUTY = (100, 0, 200, 255)
 DIRECTION = (0, 1, 0, 1)
 
@@ -51,7 +46,7 @@ class Link:
     """A harness plus the host's side of the wire: sequence numbers and a frame reader."""
 
     def __init__(self, build: FirmwareBuild, *, min_edge_cycles: int = 80) -> None:
-        self.harness = Harness(build, min_edge_cycles=min_edge_cycles)
+        self.harness: AvrHarness = harness(build, min_edge_cycles=min_edge_cycles)
         self.reader = FrameReader()
         self.seq = 0
         self.received: list[Packet | ProtocolError] = []
@@ -196,25 +191,30 @@ def test_harness_timeline_and_stats(link: Link) -> None:
     # INT4/INT5 (encoder 0), PCINT2 (encoder 3, raised by the harness), USART0 RX and UDRE.
     for v in ("5", "6", "11", "25", "26"):
         assert vectors[v]["count"] > 0 and vectors[v]["max_cycles"] > 0, (v, vectors)
-    assert vectors["25"]["count"] == len(encode(Heartbeat(), 1))
+    # One RX interrupt per byte or per two (the ISR drains the UART's two-byte FIFO; simavr
+    # delivers a host's back-to-back bytes in pairs); one UDRE interrupt per STATUS byte.
+    n = len(encode(Heartbeat(), 1))
+    assert n / 2 <= vectors["25"]["count"] <= n
+    assert vectors["26"]["count"] == 40
 
 
 def test_uart_input_beyond_the_fifo_is_queued_not_dropped(link: Link) -> None:
-    """300 bytes in one request: more than simavr's 64-entry input FIFO and than one period
-    carries at 1 Mbaud. The harness feeds the rest on XON, in later periods, and the UART
-    receives every byte (one USART0_RX interrupt each).
-
-    The firmware itself does not keep up with a sustained 1 Mbaud stream: bytes beyond its
-    64-byte ring buffer are lost there (measured: a HEARTBEAT after 150 delimiters in one burst
-    gets no STATUS). So this sends empty frames (delimiters) and checks the firmware after."""
-    data = bytes(300)
-    _, got = link.tick(data)
-    for _ in range(4):
+    """A 1,000-byte burst in one request: far more than simavr's 64-entry input FIFO and than
+    one period carries at 1 Mbaud. The harness feeds the FIFO as it drains, in later periods;
+    the firmware keeps up with the continuous 1 Mbaud stream (150 empty frames before a
+    HEARTBEAT cost the old Arduino-Serial firmware that HEARTBEAT's STATUS): both HEARTBEATs in
+    it, after 300 and 700 delimiters, are answered, in order."""
+    s1, hb1 = link.frame(Heartbeat())
+    s2, hb2 = link.frame(Heartbeat())
+    data = bytes(300) + hb1 + bytes(700) + hb2
+    got = link.tick(data)[1]
+    periods = 1 + -(-len(data) * BYTE // PERIOD)
+    for _ in range(periods):
         got += link.tick()[1]
-    assert got == []
+    assert [st.ack_seq for st in link.statuses(got)] == [s1, s2]
     vectors = link.harness.stats()["vectors"]
     assert isinstance(vectors, dict)
-    assert vectors["25"]["count"] == len(data)  # USART0_RX_vect
+    assert len(data) / 2 <= vectors["25"]["count"] <= len(data)  # USART0_RX_vect
     link.exchange(Heartbeat())
 
 
@@ -222,7 +222,7 @@ def test_harness_is_deterministic(build: FirmwareBuild) -> None:
     """The same requests give the same replies, byte for byte (nothing depends on wall time)."""
 
     def run() -> list[TickReply]:
-        with Harness(build) as h:
+        with harness(build) as h:
             frames = [
                 encode(Command(duty=DUTY, direction=DIRECTION, enable=True), 1),
                 encode(Heartbeat(), 2),
@@ -236,7 +236,8 @@ def test_harness_is_deterministic(build: FirmwareBuild) -> None:
 
 
 def test_count_pc_counts_arrivals(build: FirmwareBuild) -> None:
-    """--count-pc at USART0_RX_vect (__vector_25): one arrival per received byte."""
+    """--count-pc at USART0_RX_vect (__vector_25): one arrival per RX interrupt, as the harness's
+    vector statistics count them (the ISR takes one or two bytes each)."""
     nm = subprocess.run(["avr-nm", str(build.elf)], capture_output=True, text=True, check=True)
     symbols = {}
     for line in nm.stdout.splitlines():
@@ -244,9 +245,12 @@ def test_count_pc_counts_arrivals(build: FirmwareBuild) -> None:
         if len(fields) == 3:
             symbols[fields[2]] = int(fields[0], 16)
     frame = encode(Heartbeat(), 1)
-    with Harness(build, count_pc=symbols["__vector_25"]) as h:
+    with harness(build, count_pc=symbols["__vector_25"]) as h:
         hits = [h.tick(PERIOD, data=frame if i == 0 else b"").pc_hits for i in range(3)]
-    assert hits == [len(frame), 0, 0]
+        vectors = h.stats()["vectors"]
+    assert isinstance(vectors, dict)
+    assert hits[1:] == [0, 0] and len(frame) / 2 <= hits[0] <= len(frame)
+    assert hits[0] == vectors["25"]["count"]
 
 
 # ---- behaviour of the firmware ------------------------------------------------------------------
@@ -262,11 +266,13 @@ def test_heartbeat_gets_exactly_one_status(link: Link) -> None:
 def test_command_sets_duty_and_direction(link: Link) -> None:
     seq, frame = link.frame(Command(duty=DUTY, direction=DIRECTION, enable=True))
     r0, got0 = link.tick(frame)
+    # Outputs and the whole STATUS within the period the COMMAND arrived in (the pins are set
+    # before the STATUS is sent); the next period is driven at the commanded duty throughout.
     assert r0.first_tx_cycle is not None
-    # The STATUS for it starts within the period it arrived in; the outputs follow by the end
-    # of the next period, and the period after that is driven at the commanded duty throughout.
+    assert r0.duty == DUTY and r0.direction == DIRECTION and r0.led == 0
+    assert len(got0) == 1
     r1, got1 = link.tick()
-    assert r1.duty == DUTY and r1.direction == DIRECTION and r1.led == 0
+    assert r1.mean_duty == pytest.approx(signed(DUTY, DIRECTION), abs=1e-6)
     r2, got2 = link.tick()
     (status,) = link.statuses(got0 + got1 + got2)
     assert status.ack_seq == seq
@@ -280,8 +286,9 @@ def test_command_sets_duty_and_direction(link: Link) -> None:
     assert r.duty == (0, 0, 0, 0) and r.mean_duty == (0.0, 0.0, 0.0, 0.0)
 
 
-# The encoder ISRs take ~210 cycles each (stats() measures them): edges closer than that, on
-# all encoders together, are more than the firmware can count. The tests stay well below.
+# The encoder ISRs take ~50 cycles per edge (stats() measures them; test_encoder_isr_cycles).
+# The four encoders together are counted without loss up to the rate the sketch's header states
+# (test_encoder_edge_rate); the tests below stay well below it.
 
 
 @pytest.mark.parametrize("k", range(4))
@@ -323,14 +330,52 @@ def test_watchdog_zeroes_the_outputs_after_50_ms(link: Link) -> None:
 def test_estop_zeroes_the_outputs_within_one_period(link: Link) -> None:
     link.exchange(Command(duty=DUTY, direction=DIRECTION, enable=True), periods=2)
     assert link.tick()[0].duty == DUTY
-    # No frame in this period: a loop pass that handles one (decode, STATUS encode and send)
-    # takes ~19,000 cycles, and the outputs are refreshed only at the end of a pass.
+    # No frame in this period.
     r, _ = link.tick(estop=True)
     assert r.duty == (0, 0, 0, 0) and r.led == 1
-    assert r.mean_duty != (0.0, 0.0, 0.0, 0.0)  # the e-stop took effect during the period
+    # Motor 3 ran at -255/255 until the e-stop: its mean duty is minus the fraction of the
+    # period before zero duty. A loop pass looks at the pin every few hundred cycles.
+    assert 0 < -r.mean_duty[3] * PERIOD < 1_000
     status = link.exchange(Heartbeat(), estop=True)
     assert status.faults & Fault.ESTOP
     assert status.duty == (0, 0, 0, 0)
+
+
+def test_estop_with_a_frame_in_the_same_period(link: Link) -> None:
+    """The e-stop pin goes high while a COMMAND is arriving or being handled (its last byte
+    arrives ~17 x 176 cycles into the period; the e-stop at 2,000..6,750 cycles): zero duty
+    within 3,000 cycles of it, well within the 1 kHz period (the pin is looked at at the start of
+    every pass, before a frame's decode and after it; measured worst ~2,350 cycles, when the
+    e-stop comes just as a STATUS is being encoded). Every STATUS sent after the e-stop reports
+    it with zero applied duty (the outputs are applied before a STATUS is encoded)."""
+    full = Command(duty=(255, 255, 255, 255), direction=(1, 1, 1, 1), enable=True)
+    worst = 0.0
+    for at in range(2_000, 7_000, 250):
+        link.exchange(full, periods=2)
+        assert link.tick()[0].mean_duty == (-1.0, -1.0, -1.0, -1.0)
+        seq, frame = link.frame(full)
+        _, got = link.tick(frame, cycles=at)
+        r, g = link.tick(estop=True, cycles=PERIOD - at)
+        got += g + link.tick(estop=True)[1]
+        assert r.duty == (0, 0, 0, 0) and r.led == 1
+        t_zero = -r.mean_duty[3] * (PERIOD - at)  # motor 3 ran at -255/255 until then
+        assert 0 < t_zero < 3_000, at
+        worst = max(worst, t_zero)
+        (status,) = link.statuses(got)
+        assert status.ack_seq == seq
+        if status.faults & Fault.ESTOP:
+            assert status.duty == (0, 0, 0, 0)
+        link.exchange(Heartbeat())  # the e-stop released
+    assert at + worst < PERIOD
+    # From the period's start, with a frame in the same period: zero from the first pass.
+    link.exchange(full, periods=2)
+    seq, frame = link.frame(full)
+    r, got = link.tick(frame, estop=True)
+    assert r.duty == (0, 0, 0, 0)
+    assert 0 < -r.mean_duty[3] * PERIOD < 1_000
+    (status,) = link.statuses(got)
+    assert status.ack_seq == seq
+    assert status.faults & Fault.ESTOP and status.duty == (0, 0, 0, 0)
 
 
 def test_corrupted_command_is_refused(link: Link) -> None:
@@ -349,3 +394,96 @@ def test_corrupted_command_is_refused(link: Link) -> None:
     status = link.exchange(Heartbeat())
     assert status.faults & (Fault.BAD_CRC | Fault.BAD_FRAME)
     assert status.duty == DUTY and status.direction == DIRECTION
+
+
+# ---- timing: ISR cost, edge rate, COMMAND streams -------------------------------------------
+
+
+def _isr_stats(h: AvrHarness) -> dict[str, dict[str, int]]:
+    vectors = h.stats()["vectors"]
+    assert isinstance(vectors, dict)
+    return vectors
+
+
+def test_encoder_isr_cycles(build: FirmwareBuild) -> None:
+    """Every encoder vector (INT0..INT5: vectors 1..6; PCINT2: 11) takes <= 80 cycles per edge
+    (measured: 50-52), entry to reti, over isolated edges both ways."""
+    with harness(build) as h:
+        for k in range(4):
+            end = [0, 0, 0, 0]
+            end[k] = 40
+            h.tick(10 * PERIOD, start=[0, 0, 0, 0], end=end)
+            h.tick(10 * PERIOD, start=end, end=[0, 0, 0, 0])
+        vectors = _isr_stats(h)
+    for v in ("1", "2", "3", "4", "5", "6", "11"):
+        assert vectors[v]["count"] == (80 if v == "11" else 40), (v, vectors[v])
+        assert vectors[v]["max_cycles"] <= 80, (v, vectors[v])
+
+
+@pytest.mark.parametrize("steps", [10, 50])
+def test_encoder_edge_rate(build: FirmwareBuild, steps: int) -> None:
+    """All four encoders at `steps` quadrature steps per 1 ms period each, edges coinciding (the
+    harness spreads each encoder's steps the same way), with a COMMAND every period: no count
+    lost. 50 steps/ms = 200,000 edges/s together; the sketch's header states the measured limit
+    (benchmarks/bench_firmware.py sweeps it)."""
+    link = Link(build)
+    pos = 0
+    for i in range(20):
+        nxt = pos + (steps if i < 10 else -steps // 2)
+        link.tick(
+            link.frame(Command(duty=DUTY, direction=DIRECTION, enable=True))[1], end=[nxt] * 4
+        )
+        pos = nxt
+    link.tick()  # the last STATUS out
+    assert link.exchange(Heartbeat()).counts == (pos,) * 4
+    link.close()
+
+
+def _stream(link: Link, n: int, cycles: int) -> tuple[list[TickReply], set[int]]:
+    replies, sent, acked = [], set(), set()
+    for i in range(n):
+        d = 40 + (i * 7) % 180
+        seq, frame = link.frame(
+            Command(duty=(d, 255 - d, d // 2, 200), direction=(0, 1, i % 2, 1), enable=True)
+        )
+        sent.add(seq)
+        r, got = link.tick(frame, cycles=cycles)
+        replies.append(r)
+        acked.update(st.ack_seq for st in link.statuses(got))
+    for _ in range(3):
+        acked.update(st.ack_seq for st in link.statuses(link.tick(cycles=cycles)[1]))
+    assert acked == sent, sorted(sent - acked)[:10]
+    return replies, acked
+
+
+def test_1khz_command_stream_fully_answered(link: Link) -> None:
+    """A COMMAND every 1 ms for 1 simulated second (the old Arduino-Serial firmware answered 279
+    of 400): every one answered, its STATUS started and finished within its own period, and the
+    firmware's CPU never saturated (loop passes keep happening)."""
+    replies, _ = _stream(link, 1_000, PERIOD)
+    assert all(r.first_tx_cycle is not None and r.first_tx_cycle < PERIOD // 2 for r in replies)
+    assert all(len(r.data) == 40 for r in replies)
+
+
+def test_command_stream_at_the_link_rate(link: Link) -> None:
+    """COMMAND 17 B + STATUS 40 B per pair: the STATUS direction limits a 1 Mbaud link to one pair
+    per 40 byte times (7,040 cycles in simavr, 176 per byte: 2.27 kHz; 6,400 on a real 8N1 line:
+    2.5 kHz). A COMMAND every 7,100 cycles for 0.25 simulated s: every one answered."""
+    _stream(link, 560, 7_100)
+
+
+def test_command_burst_answered(link: Link) -> None:
+    """20 COMMANDs back to back in one request (340 bytes, 3.7 ms of line time in, while the
+    STATUS direction carries one per 7,040 cycles): the STATUS frames queue in the TX ring (six
+    slots) and the COMMANDs behind them wait in the RX ring (256 bytes), none dropped: all 20
+    answered, in order. (Measured: up to 26 back to back are; beyond that the RX ring
+    overflows, as any finite buffer must when the host sends faster than the link returns.)"""
+    frames, seqs = b"", []
+    for _ in range(20):
+        seq, frame = link.frame(Command(duty=DUTY, direction=DIRECTION, enable=True))
+        frames += frame
+        seqs.append(seq)
+    got = link.tick(frames)[1]
+    for _ in range(12):
+        got += link.tick()[1]
+    assert [st.ack_seq for st in link.statuses(got)] == seqs
