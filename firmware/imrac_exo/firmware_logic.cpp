@@ -67,13 +67,10 @@ void FirmwareLogic::applied(uint32_t now_us, proto::Motor out[NUM_MOTORS]) const
 
 size_t FirmwareLogic::make_status(uint32_t now_us, const int32_t counts[NUM_MOTORS],
                                   uint8_t* out, size_t cap) {
-  proto::Status s;
-  s.t_us = now_us;
-  s.ack_seq = ack_seq_;
-  s.faults = faults(now_us);
-  for (uint8_t k = 0; k < NUM_MOTORS; ++k) s.counts[k] = counts[k];
-  applied(now_us, s.applied);
-  const size_t n = proto::encode_status(status_seq_, s, out, cap);
+  proto::Motor m[NUM_MOTORS];
+  applied(now_us, m);
+  const size_t n =
+      proto::encode_status(status_seq_, now_us, ack_seq_, faults(now_us), counts, m, out, cap);
   if (n == 0) return 0;  // out too small: nothing sent, nothing cleared
   pending_ = 0;
   status_seq_ = static_cast<uint16_t>(status_seq_ + 1);

@@ -37,6 +37,21 @@
 // E-stop: a normally-closed button between pin 30 and GND. Closed (not pressed) pulls the pin
 // LOW: run permitted. Pressed, a broken wire or an unplugged connector lets the internal pull-up
 // take it HIGH: e-stop, zero duty on every motor and the ESTOP fault bit in every STATUS.
+//
+// Timing (simavr, 16 MHz; benchmarks/bench_firmware.py measures all of it, tests/
+// test_firmware_avr.py checks it):
+// - One COMMAND/STATUS pair costs ~5,700 CPU cycles including every ISR (RX 17 bytes, UDRE 40
+//   bytes, timer 0), 36 % of a 1 kHz period (16,000); the first STATUS byte leaves ~4,000 cycles
+//   after the COMMAND's last byte, the outputs are set before it. A COMMAND every 1 ms is answered
+//   every time, and so is one per 40 byte times (the most a 1 Mbaud link carries in the STATUS
+//   direction: 2.5 kHz on a real 8N1 line). A burst of back-to-back COMMANDs waits in the RX ring
+//   (256 B) behind the STATUS frames queued in the TX ring (6 x 40 B): 26 in a row are answered.
+// - E-stop -> zero duty: one loop pass (~600 cycles) when idle, < 2,400 cycles while a frame is
+//   being handled (the pin is read at the start of every pass, before a frame's decode and after).
+// - Encoder ISRs: 50-52 cycles per edge. The four encoders together take up to 216,000 edges/s
+//   (54,000 per encoder, x4 steps, their edges coinciding: the worst case) with a COMMAND every
+//   1 ms, measured; at 55,000 per encoder the last ISR in priority order (PCINT2) can find its
+//   next edge already there. Edges that do not coincide leave more room.
 #include <Arduino.h>
 
 // ---- configuration (edit here or pass -D...; before firmware_logic.h, whose fallback is 50 ms)

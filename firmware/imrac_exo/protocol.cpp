@@ -283,20 +283,26 @@ size_t finish_frame(uint8_t* out, size_t body) {
 
 }  // namespace
 
-size_t encode_status(uint16_t seq, const Status& s, uint8_t* out, size_t cap) {
+size_t encode_status(uint16_t seq, uint32_t t_us, uint16_t ack_seq, uint16_t faults,
+                     const int32_t counts[NUM_MOTORS], const Motor applied[NUM_MOTORS],
+                     uint8_t* out, size_t cap) {
   if (cap < MAX_WIRE_LEN) return 0;
   uint8_t* const raw = out + 1;
   put_header(raw, MSG_STATUS, seq);
   uint8_t* const p = raw + HEADER_LEN;
-  put_u32(p, s.t_us);
-  put_u16(p + 4, s.ack_seq);
-  put_u16(p + 6, s.faults);
+  put_u32(p, t_us);
+  put_u16(p + 4, ack_seq);
+  put_u16(p + 6, faults);
   for (uint8_t m = 0; m < NUM_MOTORS; ++m) {
-    put_u32(p + 8 + 4 * m, static_cast<uint32_t>(s.counts[m]));
-    p[24 + 2 * m] = s.applied[m].duty;
-    p[25 + 2 * m] = s.applied[m].direction;
+    put_u32(p + 8 + 4 * m, static_cast<uint32_t>(counts[m]));
+    p[24 + 2 * m] = applied[m].duty;
+    p[25 + 2 * m] = applied[m].direction;
   }
   return finish_frame(out, HEADER_LEN + STATUS_PAYLOAD_LEN);
+}
+
+size_t encode_status(uint16_t seq, const Status& s, uint8_t* out, size_t cap) {
+  return encode_status(seq, s.t_us, s.ack_seq, s.faults, s.counts, s.applied, out, cap);
 }
 
 size_t encode(const Message& msg, uint8_t* out, size_t cap) {

@@ -94,6 +94,10 @@ size_t encode(const Message& msg, uint8_t* out, size_t cap);
 // encode() of a STATUS (seq, s), without building a Message: always MAX_WIRE_LEN bytes, or 0 if
 // cap < MAX_WIRE_LEN.
 size_t encode_status(uint16_t seq, const Status& s, uint8_t* out, size_t cap);
+// The same from the fields (no Status to fill first).
+size_t encode_status(uint16_t seq, uint32_t t_us, uint16_t ack_seq, uint16_t faults,
+                     const int32_t counts[NUM_MOTORS], const Motor applied[NUM_MOTORS],
+                     uint8_t* out, size_t cap);
 
 // Decode one stuffed frame, with or without its single trailing 0x00.
 Error decode(const uint8_t* frame, size_t n, Message* out);
