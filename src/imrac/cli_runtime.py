@@ -387,7 +387,7 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
 
 def _firmware_in_the_loop(args: argparse.Namespace) -> Any:
     """``virtual-device --firmware ELF``: the real firmware in simavr, checked before start."""
-    from .hw.avr import AvrHarness, FirmwareInTheLoop, HarnessError
+    from .hw.avr import CATCH_UP_CYCLES, AvrHarness, FirmwareInTheLoop, HarnessError
 
     elf = Path(args.firmware)
     if not elf.is_file():
@@ -406,7 +406,7 @@ def _firmware_in_the_loop(args: argparse.Namespace) -> Any:
     if args.glitch_at is not None:
         raise RuntimeUsageError("--glitch-at is the Python model's fault; not with --firmware")
     try:
-        harness = AvrHarness(elf, args.harness)
+        harness = AvrHarness(elf, args.harness, min_edge_cycles=CATCH_UP_CYCLES)
         return FirmwareInTheLoop(
             elf, args.family, dt=1.0 / args.rate, seed=args.seed,
             counts_per_rev=args.counts_per_rev, harness=harness,

@@ -54,6 +54,11 @@ F_CPU = 16_000_000
 
 HARNESS_NAME = "imrac_simavr"
 
+CATCH_UP_CYCLES = 400
+"""Spacing of the encoder edges that correct the extrapolation at a period's start, cycles:
+all four encoders may correct at once, and each edge costs its ISR ~52 cycles; closer edges
+would be missed (a real encoder's edges never come that close at walking speeds either)."""
+
 Quad = tuple[int, int, int, int]
 
 _TICK = struct.Struct("<cI4i4iBH")
@@ -297,7 +302,9 @@ class FirmwareInTheLoop(LockStep):
         self.cycles = round(cycles)
         self.counts_per_rev = int(counts_per_rev)
         self.v_max = float(v_max)
-        self.mcu = harness if harness is not None else AvrHarness(elf)
+        self.mcu = (
+            harness if harness is not None else AvrHarness(elf, min_edge_cycles=CATCH_UP_CYCLES)
+        )
         self._estop = False
         self._last_angles = self.leg.angles_rad.copy()
         self.last_reply: TickReply | None = None
