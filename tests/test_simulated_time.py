@@ -170,6 +170,17 @@ def test_paced_device_time_never_runs_ahead_of_the_wall() -> None:
     assert time.monotonic() - t >= 0.399  # a lower bound: load only makes it slower
 
 
+def test_a_paced_session_falls_behind_under_stalls_and_never_faults() -> None:
+    """The clinic's live display: paced to the wall clock, a stalled host makes the session
+    run late (it does not try to catch up by running ahead), never fault."""
+    stalled = StallingRecorder(200, 0.15)
+    rep = _run(1, stalled, pace=1.0)
+    assert rep.clock == "device" and rep.final_state == "completed" and rep.faults == []
+    calm = StallingRecorder(0, 0.0)
+    _run(1, calm)
+    assert np.array_equal(_rows(calm), _rows(stalled))
+
+
 def test_device_clock_refuses_a_device_that_sends_no_tick() -> None:
     plan = _plan(0.1)
     sent: list[bytes] = []
