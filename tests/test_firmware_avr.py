@@ -439,6 +439,27 @@ def test_encoder_edge_rate(build: FirmwareBuild, steps: int) -> None:
     link.close()
 
 
+@pytest.mark.parametrize("sign", [1, -1])
+@pytest.mark.parametrize(("k", "steps"), [(3, 89), (3, 107), (0, 145)])
+def test_encoder_edge_behind_coinciding_edges_of_the_others(
+    build: FirmwareBuild, k: int, steps: int, sign: int
+) -> None:
+    """Encoder k fast (`steps` per 1 ms period, an odd number: its middle edge is at the
+    period's middle), every other encoder one step, at the period's middle too. The higher-
+    priority encoder ISRs run first, so k's ISR (PCINT2, last in priority: ~180 cycles later;
+    INT4/5 behind INT0-3: ~120) reads its pins only after k's next edge (180, 150, 110 cycles
+    on): both channels changed, a double step. It counts 2 in the direction of motion, not 0 (2
+    counts lost per period, as FirmwareInTheLoop showed on encoder 3 when the other joints
+    jittered by a count mid-period while joint 3 ran at ~90 counts/ms)."""
+    link = Link(build)
+    end = [sign] * 4
+    end[k] = sign * steps
+    for i in range(1, 4):
+        link.tick(end=[i * e for e in end])
+        assert link.exchange(Heartbeat()).counts == tuple(i * e for e in end), i
+    link.close()
+
+
 def _stream(link: Link, n: int, cycles: int) -> tuple[list[TickReply], set[int]]:
     replies, sent, acked = [], set(), set()
     for i in range(n):

@@ -48,10 +48,13 @@
 //   (256 B) behind the STATUS frames queued in the TX ring (6 x 40 B): 26 in a row are answered.
 // - E-stop -> zero duty: one loop pass (~600 cycles) when idle, < 2,400 cycles while a frame is
 //   being handled (the pin is read at the start of every pass, before a frame's decode and after).
-// - Encoder ISRs: 50-52 cycles per edge. The four encoders together take up to 216,000 edges/s
-//   (54,000 per encoder, x4 steps, their edges coinciding: the worst case) with a COMMAND every
-//   1 ms, measured; at 55,000 per encoder the last ISR in priority order (PCINT2) can find its
-//   next edge already there. Edges that do not coincide leave more room.
+// - Encoder ISRs: 48-50 cycles per edge. With the four encoders' edges coinciding (the worst
+//   case) the last ISR in priority order (PCINT2) runs ~180 cycles after its edge, so from ~90,000
+//   edges/s on it finds its next edge already there: both channels changed, counted as a double
+//   step in the direction of the last step (see "encoders" below). The counts stay exact with a
+//   COMMAND every 1 ms up to 105,000 edges/s per encoder, x4 steps, all four coinciding (measured;
+//   there an ISR often takes two edges at once); three steps between two reads of one encoder's
+//   pins would be miscounted. Edges that do not coincide leave more room.
 #include <Arduino.h>
 
 // ---- configuration (edit here or pass -D...; before firmware_logic.h, whose fallback is 50 ms)
@@ -145,22 +148,70 @@ void uart_commit() {
 // ---- encoders ---------------------------------------------------------------------------------
 // The ISRs keep 16-bit counts (cheaper than 32-bit in the ISR); loop() folds them into the 32-bit
 // counts on every pass, long before 32,767 edges can accumulate.
+//
+// A double step (both channels changed since the ISR last read them) is counted as two steps in
+// the direction of the last counted step: it means one edge came before the ISR had read the
+// pins for the edge before (a pin-change flag is one bit per port, and an INTn flag set twice is
+// still one interrupt), which happens when the ISR's latency (a higher-priority encoder ISR, a
+// UART ISR running, a cli section) exceeds the edge spacing: e.g. PCINT2, last in priority,
+// waits ~180 cycles behind coinciding INT0-5 edges. Counting 0 for it (the textbook decoding)
+// loses 2 counts each time; a reversal between two edges that close cannot happen at the speeds
+// where it occurs (and a reversal that skips nothing reads as no change either way).
 volatile int16_t g_count16[NUM_MOTORS];
-uint8_t g_enc_state[NUM_MOTORS];  // encoder_raw() at the last edge; ISR-only after setup()
+// Decoder state per encoder, as a byte offset into QUAD_STEP: dir << 5 | prev << 3, prev = the
+// pins (shifted down to bits 1:0) at the last edge, dir = 1 if the last counted step was -1.
+// ISR-only after setup().
+uint8_t g_enc_state[NUM_MOTORS];
 int16_t g_count16_seen[NUM_MOTORS];
-// quad_delta(prev, curr) at [prev << 2 | curr], for the asm ISRs; QUAD_SWAPPED for B:A pin order.
-extern const int8_t QUAD[16] = {0, 1, -1, 0, -1, 0, 0, 1, 1, 0, 0, -1, 0, -1, 1, 0};
-extern const int8_t QUAD_SWAPPED[16] = {0, -1, 1, 0, 1, 0, 0, -1, -1, 0, 0, 1, 0, 1, -1, 0};
+
+constexpr uint8_t quad_state_of(uint8_t dir, uint8_t raw) {
+  return static_cast<uint8_t>(dir << 5 | raw << 3);
+}
+// Position of channel state (A << 1 | B) in the forward sequence 00, 01, 11, 10.
+constexpr uint8_t quad_pos(uint8_t s) { return static_cast<uint8_t>(s ^ (s >> 1)); }
+// quad_delta's step (+1, -1; 0 for no change), as a constant expression.
+constexpr int8_t quad_single(uint8_t prev, uint8_t raw) {
+  return static_cast<int8_t>(((quad_pos(raw) - quad_pos(prev)) & 3) == 1   ? 1
+                             : ((quad_pos(raw) - quad_pos(prev)) & 3) == 3 ? -1
+                                                                           : 0);
+}
+// Step of an edge: the x4 step, negated for B:A pin order; a double step (prev ^ raw == 3) counts
+// 2 in the direction of the last counted step (dir: 1 if it was -1, in the count's sense).
+constexpr int8_t quad_step(uint8_t dir, uint8_t prev, uint8_t raw, bool swapped) {
+  return (prev ^ raw) == 3 ? static_cast<int8_t>(dir ? -2 : 2)
+                           : static_cast<int8_t>(swapped ? -quad_single(prev, raw)
+                                                         : quad_single(prev, raw));
+}
+constexpr uint8_t quad_next(uint8_t dir, uint8_t prev, uint8_t raw, bool swapped) {
+  return quad_state_of(quad_step(dir, prev, raw, swapped) > 0   ? 0
+                       : quad_step(dir, prev, raw, swapped) < 0 ? 1
+                                                                : dir,
+                       raw);
+}
+// QUAD_STEP[state + 2 * raw] = {-step, next state}, state = quad_state_of(dir, prev): 64 bytes
+// per pin order (QUAD_STEP_SWAPPED: B in bit 1, encoders 0 and 3). In RAM, for the asm ISRs' ld;
+// the step negated for their branch-free 16-bit subtract (sub, sbci 0, +1 to the high byte when
+// the subtrahend is negative).
+#define IMRAC_Q(d, p, r, sw) \
+  static_cast<int8_t>(-quad_step(d, p, r, sw)), static_cast<int8_t>(quad_next(d, p, r, sw))
+#define IMRAC_Q4(d, p, sw) IMRAC_Q(d, p, 0, sw), IMRAC_Q(d, p, 1, sw), IMRAC_Q(d, p, 2, sw), \
+                           IMRAC_Q(d, p, 3, sw)
+#define IMRAC_Q16(d, sw) IMRAC_Q4(d, 0, sw), IMRAC_Q4(d, 1, sw), IMRAC_Q4(d, 2, sw), \
+                         IMRAC_Q4(d, 3, sw)
+extern const int8_t QUAD_STEP[64] = {IMRAC_Q16(0, false), IMRAC_Q16(1, false)};
+extern const int8_t QUAD_STEP_SWAPPED[64] = {IMRAC_Q16(0, true), IMRAC_Q16(1, true)};
+#undef IMRAC_Q16
+#undef IMRAC_Q4
+#undef IMRAC_Q
 int32_t g_counts[NUM_MOTORS];
 
 // One edge of encoder k: `raw` = its two pins as they sit in the port, shifted down to bits 1:0.
 // Encoders 1 and 2 have A in bit 1 (raw = A << 1 | B, quad_delta's order); 0 and 3 have B in bit
-// 1, which runs quad_delta's sequence backwards: `swapped` negates the step.
+// 1, which runs quad_delta's sequence backwards: `swapped` negates the step. What the asm ISRs do.
 inline __attribute__((always_inline)) void encoder_edge(uint8_t k, uint8_t raw, bool swapped) {
-  const uint8_t prev = g_enc_state[k];
-  g_enc_state[k] = raw;
-  const int8_t d = imrac::fw::quad_delta(prev, raw);
-  g_count16[k] = static_cast<int16_t>(swapped ? g_count16[k] - d : g_count16[k] + d);
+  const int8_t* e = (swapped ? QUAD_STEP_SWAPPED : QUAD_STEP) + g_enc_state[k] + 2 * raw;
+  g_enc_state[k] = static_cast<uint8_t>(e[1]);
+  g_count16[k] = static_cast<int16_t>(g_count16[k] - e[0]);
 }
 
 inline __attribute__((always_inline)) uint8_t encoder_raw(uint8_t k) {
@@ -272,10 +323,11 @@ void send_status(uint32_t now_us) {
 // Hand-written: gcc 5.4's ISR prologue alone (r0, r1, SREG, RAMPZ and every scratch register it
 // touches) costs more than the whole edge. This one saves three registers, reads the port first
 // (the window for a second edge of the same encoder to slip in unseen is the few cycles from the
-// interrupt to that read), looks the step up in the 16-entry table (prev << 2 | raw) and adds it
-// to the 16-bit count with adiw/sbiw (no use of r1, which is not guaranteed 0 mid-instruction
-// sequence in the interrupted code). Cycles per edge, vector entry to reti, measured in simavr:
-// 50-52 (the Arduino attachInterrupt/PCINT handlers took 206-212).
+// interrupt to that read), looks the step and the next decoder state up in QUAD_STEP (at the
+// state + 2 * raw: a double step counts 2 in the last direction) and subtracts the negated step
+// from the 16-bit count without a branch (sub, sbci 0, sbrc/inc; no use of r1, which is not
+// guaranteed 0 mid-instruction sequence in the interrupted code). Cycles per edge, vector entry
+// to reti, measured in simavr: 48-50 (the Arduino attachInterrupt/PCINT handlers took 206-212).
 #define IMRAC_ENCODER_ISR(vect, read_pin, pin_addr, to_raw, k)                       \
   ISR(vect, ISR_NAKED) {                                                             \
     asm volatile(                                                                    \
@@ -284,33 +336,31 @@ void send_status(uint32_t now_us) {
         "in r30, __SREG__\n\t"                                                      \
         "push r30\n\t"                                                              \
         "push r31\n\t" to_raw                                                       \
+        "lsl r24\n\t"                                                               \
         "lds r30, %[st]\n\t"                                                        \
-        "sts %[st], r24\n\t"                                                        \
-        "lsl r30\n\t"                                                               \
-        "lsl r30\n\t"                                                               \
         "or r30, r24\n\t"                                                           \
         "ldi r31, 0\n\t"                                                            \
         "subi r30, lo8(-(%[tbl]))\n\t"                                              \
         "sbci r31, hi8(-(%[tbl]))\n\t"                                              \
-        "ld r24, Z\n\t"                                                             \
-        "tst r24\n\t"                                                               \
-        "breq 2f\n\t"                                                               \
+        "ld r24, Z+\n\t"                                                            \
+        "ld r30, Z\n\t"                                                             \
+        "sts %[st], r30\n\t"                                                        \
         "lds r30, %[cnt]\n\t"                                                       \
         "lds r31, %[cnt]+1\n\t"                                                     \
-        "brmi 1f\n\t"                                                               \
-        "adiw r30, 1\n\t"                                                           \
-        "rjmp 3f\n"                                                                  \
-        "1:\tsbiw r30, 1\n"                                                         \
-        "3:\tsts %[cnt]+1, r31\n\t"                                                \
-        "sts %[cnt], r30\n"                                                          \
-        "2:\tpop r31\n\t"                                                          \
+        "sub r30, r24\n\t"                                                          \
+        "sbci r31, 0\n\t"                                                           \
+        "sbrc r24, 7\n\t"                                                           \
+        "inc r31\n\t"                                                               \
+        "sts %[cnt]+1, r31\n\t"                                                     \
+        "sts %[cnt], r30\n\t"                                                       \
+        "pop r31\n\t"                                                               \
         "pop r30\n\t"                                                               \
         "out __SREG__, r30\n\t"                                                     \
         "pop r30\n\t"                                                               \
         "pop r24\n\t"                                                               \
         "reti\n\t" ::[st] "i"(&g_enc_state[k]),                                     \
-        [cnt] "i"(&g_count16[k]), [tbl] "i"(k == 0 || k == 3 ? QUAD_SWAPPED : QUAD),  \
-        [pin] "n"(pin_addr));                                                          \
+        [cnt] "i"(&g_count16[k]),                                                   \
+        [tbl] "i"(k == 0 || k == 3 ? QUAD_STEP_SWAPPED : QUAD_STEP), [pin] "n"(pin_addr)); \
   }
 #define IMRAC_IN "in r24, %[pin]"
 #define IMRAC_LDS "lds r24, %[pin]"
@@ -451,7 +501,7 @@ void setup() {
     pinMode(ENC_B_PINS[k], INPUT_PULLUP);
   }
   for (uint8_t k = 0; k < NUM_MOTORS; ++k) {
-    g_enc_state[k] = encoder_raw(k);
+    g_enc_state[k] = quad_state_of(0, encoder_raw(k));
     g_count16[k] = 0;
     g_count16_seen[k] = 0;
     g_counts[k] = 0;
