@@ -288,14 +288,31 @@ def test_a_pty_virtual_device_says_it_is_simulated() -> None:
         assert d.stop() == 0
 
 
-def test_device_clock_on_a_device_without_ticks_is_bad_input() -> None:
+def test_device_clock_on_a_device_without_ticks_is_bad_input(tmp_path: Path) -> None:
     d = Proc("virtual-device", "--pty", "--clock", "wall")  # stands for a real MCU
     try:
+        db = tmp_path / "s.db"
         r = _cli("run", "--device", f"serial:{d.first_line}", "--controller", "pd",
-                 "--duration", "1", "--clock", "device")  # fmt: skip
+                 "--duration", "1", "--clock", "device", "--record", str(db))  # fmt: skip
         assert r.returncode == 2, r.stderr
         lines = r.stderr.strip().splitlines()
         assert "sends no TICK" in lines[-1] and "Traceback" not in r.stderr
+        assert not db.exists()  # refused before anything was recorded
+        r = _cli(
+            "excite",
+            "--device",
+            f"serial:{d.first_line}",
+            "--joint",
+            "left_hip",
+            "--duration",
+            "1",
+            "--clock",
+            "device",
+            "--out",
+            str(tmp_path / "e.csv"),
+        )
+        assert r.returncode == 2 and "sends no TICK" in r.stderr, r.stderr
+        assert not (tmp_path / "e.csv").exists()
     finally:
         assert d.stop() == 0
 

@@ -187,6 +187,7 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     from .hw.transport import LinkError
     from .identify import IdentificationError
     from .identify._excite import ExcitationPlayer, excitation_signal
+    from .runtime.clock import probe_device_clock
     from .runtime.loop import ClockError, LoopConfig, run_realtime
     from .runtime.safety import SafetyConfig, SafetyLayer
 
@@ -225,6 +226,11 @@ def _cmd_excite(args: argparse.Namespace) -> int:
             args.device, lockstep=args.clock != "wall", rate_hz=args.rate, seed=args.seed
         )
     except LinkError as exc:
+        raise IdentifyUsageError(str(exc)) from None
+    try:
+        probe_device_clock(device, args.clock, args.rate)  # before anything is recorded
+    except (ClockError, LinkError) as exc:
+        device.close()
         raise IdentifyUsageError(str(exc)) from None
     recorder = None
     if args.record is not None:

@@ -213,6 +213,7 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
 def _cmd_run(args: argparse.Namespace) -> int:
     from .hw.device import open_device
     from .hw.transport import LinkError
+    from .runtime.clock import probe_device_clock
     from .runtime.loop import ClockError, LoopConfig, gain_names, run_realtime
     from .runtime.safety import SafetyLayer
     from .store import SessionRecorder, StoreError
@@ -240,6 +241,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
             rate_hz=args.rate, seed=args.seed or 0, models=plan["models"] or None,
         )  # fmt: skip
     except LinkError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    try:
+        # Whether the clock asked for can run on this device: known before anything is
+        # designed or recorded.
+        probe_device_clock(device, args.clock, args.rate)
+    except (ClockError, LinkError) as exc:
+        device.close()
         raise RuntimeUsageError(str(exc)) from None
     try:
         plan.update(plan["finish"]())

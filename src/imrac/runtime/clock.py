@@ -15,7 +15,7 @@ import math
 import time
 from typing import Protocol
 
-from ..hw.device import Device
+from ..hw.device import Device, Measurement
 from ..hw.transport import LinkError
 
 __all__ = [
@@ -25,6 +25,8 @@ __all__ = [
     "DeviceClock",
     "LoopClock",
     "check_clock_mode",
+    "device_clock_serves",
+    "probe_device_clock",
 ]
 
 CLOCK_MODES = ("auto", "wall", "device")
@@ -153,3 +155,61 @@ class DeviceClock:
                 self._origin = (deadline, self._wall.now())
             sim0, wall0 = self._origin
             self._wall.sleep_until(wall0 + (deadline - sim0) / self.pace)
+
+
+def device_clock_serves(device: Device, mode: str, rate_hz: float) -> bool:
+    """Whether the loop runs on ``device``'s time under clock ``mode``, once it has answered.
+
+    Raises
+    ------
+    ClockError
+        ``mode`` is ``device`` and the device sends no TICK, or a simulated device's period is
+        not the loop's (the safe state is sent first).
+    """
+    check_clock_mode(mode)
+    period_us = 1e6 / rate_hz
+    if device.simulated and mode != "wall":
+        if device.sim_period_us != round(period_us):
+            device.send_zero()
+            raise ClockError(
+                f"{device.description} is simulated with a {device.sim_period_us} µs period; "
+                f"the loop runs at {rate_hz:g} Hz ({period_us:g} µs): start the device at the "
+                "loop's rate"
+            )
+        return True
+    if mode == "device":
+        device.send_zero()
+        raise ClockError(
+            f"--clock device needs a simulated device; {device.description} sends no TICK "
+            "(a real device runs on wall time: --clock wall)"
+        )
+    return False
+
+
+def probe_device_clock(device: Device, mode: str, rate_hz: float, timeout_s: float = 2.0) -> None:
+    """Ask a just-opened device, motors off (heartbeats only), whether ``mode`` can run on it,
+    before anything is recorded: front ends call it so that a refused clock is bad input
+    (exit 2) with no session record.  A device that does not answer is left to the loop (it
+    reports ``no_device``).
+
+    Raises
+    ------
+    ClockError
+        As :func:`device_clock_serves`.
+    LinkError
+        The link failed.
+    """
+    check_clock_mode(mode)
+    if mode == "wall":
+        return
+    started = time.monotonic()
+    got: list[Measurement] = []
+    while not got and time.monotonic() - started < timeout_s:
+        device.heartbeat()
+        got = device.receive(timeout_s=0.02)
+    if not got:
+        return
+    if not device.simulated:
+        device.heartbeat()
+        device.receive(timeout_s=0.1)  # a TICK read apart from its STATUS
+    device_clock_serves(device, mode, rate_hz)

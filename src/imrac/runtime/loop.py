@@ -38,7 +38,14 @@ from ..hw.protocol import Fault as McuFault
 from ..hw.transport import LinkError
 from ..metrics._json import json_value
 from ..metrics._tracking import tracking_metrics
-from .clock import Clock, ClockError, DeviceClock, LoopClock, check_clock_mode
+from .clock import (
+    Clock,
+    ClockError,
+    DeviceClock,
+    LoopClock,
+    check_clock_mode,
+    device_clock_serves,
+)
 from .safety import Fault, SafetyLayer
 
 FloatArray = NDArray[np.float64]
@@ -348,22 +355,9 @@ def run_realtime(
     if explicit_clock:
         assert clock is not None
         clock_name = "given"
-    elif latest is not None and device.simulated and cfg.clock != "wall":
-        if device.sim_period_us != round(period * 1e6):
-            device.send_zero()
-            raise ClockError(
-                f"{device.description} is simulated with a {device.sim_period_us} µs period; "
-                f"the loop runs at {cfg.rate_hz:g} Hz ({period * 1e6:g} µs): start the device "
-                "at the loop's rate"
-            )
+    elif latest is not None and device_clock_serves(device, cfg.clock, cfg.rate_hz):
         clock = DeviceClock(device, pace=cfg.pace)
         clock_name = "device"
-    elif latest is not None and cfg.clock == "device":
-        device.send_zero()
-        raise ClockError(
-            f"--clock device needs a simulated device; {device.description} sends no TICK "
-            "(a real device runs on wall time: --clock wall)"
-        )
     if clock is None:
         clock = startup
     k = 0
