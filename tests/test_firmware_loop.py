@@ -163,13 +163,21 @@ def firmware_pty(build: FirmwareBuild, request: pytest.FixtureRequest) -> Iterat
 
 
 def test_imrac_run_over_the_pty_to_the_real_firmware(firmware_pty: Proc) -> None:
+    """The issue's own words: ``imrac run --device serial:<pty> --controller imrac-zn`` tracks a
+    walk for 5 simulated seconds within 10 % of the same run against the Python virtual device
+    (both seeded 0, the devices' default)."""
     r = _cli("run", "--device", f"serial:{firmware_pty.first_line}", "--controller", "imrac-zn",
-             "--duration", "2", "--json")  # fmt: skip
+             "--duration", "5", "--json")  # fmt: skip
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["clock"] == "device"  # picked from the TICKs, no flag
-    assert out["final_state"] == "completed" and out["samples"] == 2000 and out["faults"] == []
-    assert out["tracking"]["hip"]["rms"] < 0.02 and out["tracking"]["knee"]["rms"] < 0.05
+    assert out["final_state"] == "completed" and out["samples"] == 5000 and out["faults"] == []
+    r = _cli("run", "--device", "virtual", "--controller", "imrac-zn", "--duration", "5",
+             "--seed", "0", "--json")  # fmt: skip
+    ref = json.loads(r.stdout)
+    for joint in ("hip", "knee"):
+        a, b = out["tracking"][joint]["rms"], ref["tracking"][joint]["rms"]
+        assert abs(a - b) <= 0.10 * b, (joint, a, b)
 
 
 @pytest.mark.parametrize("firmware_pty", [("--estop-at", "0.5")], indirect=True)
