@@ -240,3 +240,15 @@ def test_the_leg_is_the_python_devices_leg(fil: FirmwareInTheLoop) -> None:
         py.receive()
     exo = py.transport.exo  # type: ignore[attr-defined]
     assert np.array_equal(fil.leg.angles_rad, exo.leg.angles_rad)
+
+
+def test_a_dead_harness_is_a_clear_error(build: FirmwareBuild) -> None:
+    from imrac.hw.avr import HarnessError
+
+    f = FirmwareInTheLoop(build.elf)
+    f.lockstep(encode(Heartbeat(), 1))
+    f.mcu._proc.kill()  # the emulator crashes
+    f.mcu._proc.wait()
+    with pytest.raises(HarnessError, match="the harness ended"):
+        f.lockstep(encode(Heartbeat(), 2))
+    assert f.close() != 0  # killed: its exit status says so

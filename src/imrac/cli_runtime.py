@@ -379,6 +379,9 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
         print(path, flush=True)
         try:
             ended = server.serve(stop)
+        except RuntimeError as exc:  # the emulated MCU's harness died (HarnessError)
+            # Its pty closes below: to the host the device has vanished, as a crashed MCU.
+            ended = f"failed: {exc}"
         finally:
             for fd in (master, slave):
                 try:

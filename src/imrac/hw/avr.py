@@ -256,7 +256,10 @@ class AvrHarness:
                 self._proc.wait()
         for stream in (self._proc.stdin, self._proc.stdout):
             if stream is not None:
-                stream.close()
+                try:
+                    stream.close()
+                except OSError:
+                    pass  # a dead harness: the unflushed request goes nowhere
         self._stderr.close()
         return int(self._proc.returncode)
 
