@@ -195,7 +195,7 @@ def test_live_session_emergency_stop_zero_within_one_period(app: TestClient, db:
         "session_id"
     ]
     t0 = time.monotonic()
-    while len(app.get("/api/sessions/live").json()["samples"]) < 20:  # ~0.8 s of 25 Hz feed
+    while len(seen := app.get("/api/sessions/live").json()["samples"]) < 20:  # ~0.8 s of feed
         assert time.monotonic() - t0 < 10
         time.sleep(0.05)
     r = app.post("/api/sessions/live/estop", headers=h).json()
@@ -204,9 +204,11 @@ def test_live_session_emergency_stop_zero_within_one_period(app: TestClient, db:
     assert state["final_state"] == "fault"
     fault = state["faults"][0]
     assert fault["cause"].startswith("emergency stop")
-    # Seen at the start of the next control period (1 ms; 1 ms more for timer jitter on a
-    # shared machine).
-    assert 0.0 <= fault["t_s"] - requested <= 2e-3
+    # The virtual device runs on its own time, paced to the wall clock: a session's time never
+    # runs ahead of the wall's (under load it falls behind).  So the e-stop is not late if its
+    # time is at most the request's wall time since the start, plus a period and 1 ms of
+    # jitter; and it came after what the page had already seen before pressing it.
+    assert seen[-1]["t_s"] <= fault["t_s"] <= requested + 2e-3, (seen[-1]["t_s"], requested)
     data = app.get(f"/api/sessions/{sid}/samples?every=1").json()
     cols = data["columns"]
     t_i = cols.index("t_s")

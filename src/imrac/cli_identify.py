@@ -228,7 +228,9 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     except LinkError as exc:
         raise IdentifyUsageError(str(exc)) from None
     try:
-        probe_device_clock(device, args.clock, args.rate)  # before anything is recorded
+        # Before anything is recorded; not through the relay unless asked (imrac run).
+        if not args.device.strip().startswith("tcp://") or args.clock == "device":
+            probe_device_clock(device, args.clock, args.rate)
     except (ClockError, LinkError) as exc:
         device.close()
         raise IdentifyUsageError(str(exc)) from None

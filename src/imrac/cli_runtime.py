@@ -244,8 +244,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise RuntimeUsageError(str(exc)) from None
     try:
         # Whether the clock asked for can run on this device: known before anything is
-        # designed or recorded.
-        probe_device_clock(device, args.clock, args.rate)
+        # designed or recorded.  Not through the relay unless --clock device asks: a PC that
+        # has spoken and then stays silent for 100 ms (building the plan) is dropped by it.
+        if plan["kind"] != "tcp" or args.clock == "device":
+            probe_device_clock(device, args.clock, args.rate)
     except (ClockError, LinkError) as exc:
         device.close()
         raise RuntimeUsageError(str(exc)) from None
