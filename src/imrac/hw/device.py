@@ -134,8 +134,6 @@ class Device:
         device never sends one)."""
         self.sim_period_us: int | None = None
         """Simulated time one host frame advances, µs (from the TICKs)."""
-        self.tick_ack: int | None = None
-        """``ack_seq`` of the latest TICK: the host frame whose period it ended."""
         self._pending: list[Measurement] = []
         self._caught_up = True  # nothing sent, nothing to wait for
 
@@ -217,7 +215,6 @@ class Device:
             msg = item.message
             if isinstance(msg, Tick):
                 self.sim_time_us, self.sim_period_us = msg.t_us, msg.period_us
-                self.tick_ack = msg.ack_seq
                 if msg.ack_seq == self.last_seq:
                     self._caught_up = True
                 continue

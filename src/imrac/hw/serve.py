@@ -162,40 +162,44 @@ class PtyDevice:
     def _flush(self, t: float) -> None:
         while self._queue and self._queue[0][0] <= t:
             _, frame = self._queue.popleft()
-            try:
-                os.write(self.fd, frame)
+            if self._write(frame):
                 self.frames_out += 1
-            except BlockingIOError:
-                # Nobody is reading the serial port: the bytes are lost, as on a real line.
-                pass
-            except OSError:
-                return
 
-    def _write(self, frame: bytes) -> None:
+    def _write(self, frame: bytes) -> bool:
+        """Write one frame to the host; False if it was lost."""
         try:
             os.write(self.fd, frame)
-        except BlockingIOError:
-            pass  # nobody reads: lost, as on a real line
         except OSError:
-            return
+            # Nobody is reading the serial port (or nobody has it open): the bytes are lost,
+            # as on a real line.
+            return False
+        return True
+
+    def _read_host(self, wait_s: float) -> bytes | None:
+        """Bytes the host sent, waiting up to ``wait_s``; None if none came."""
+        try:
+            ready, _, _ = select.select([self.fd], [], [], wait_s)
+        except InterruptedError:
+            return None
+        if not ready:
+            return None
+        try:
+            return os.read(self.fd, 4096)
+        except BlockingIOError:
+            return None
+        except OSError:
+            # EIO: no process has the slave open (the host closed the port); wait for the
+            # next one, as an MCU waits for the next USB connection.
+            time.sleep(0.01)
+            return None
 
     def _serve_lockstep(self, stop: threading.Event) -> str:
         f = self.faults
         exo = self.exo
         first: float | None = None  # simulated time of the host's first frame
         while not stop.is_set():
-            try:
-                ready, _, _ = select.select([self.fd], [], [], 0.05)
-            except InterruptedError:
-                continue
-            if not ready:
-                continue
-            try:
-                data = os.read(self.fd, 4096)
-            except BlockingIOError:
-                continue
-            except OSError:
-                time.sleep(0.01)  # no process has the slave open: wait for the next one
+            data = self._read_host(0.05)
+            if data is None:
                 continue
             self._buf += data
             while (end := self._buf.find(0)) >= 0:
@@ -246,20 +250,8 @@ class PtyDevice:
             wait = self.exo.dt
             if self._queue:
                 wait = min(wait, max(0.0, self._queue[0][0] - t))
-            try:
-                ready, _, _ = select.select([self.fd], [], [], wait)
-            except InterruptedError:
-                continue
-            if not ready:
-                continue
-            try:
-                data = os.read(self.fd, 4096)
-            except BlockingIOError:
-                continue
-            except OSError:
-                # EIO: no process has the slave open (the host closed the port); wait for
-                # the next one, as an MCU waits for the next USB connection.
-                time.sleep(self.exo.dt)
+            data = self._read_host(wait)
+            if data is None:
                 continue
             t = self._clock() - t0
             if first is None:

@@ -25,6 +25,7 @@ __all__ = [
     "DeviceClock",
     "LoopClock",
     "check_clock_mode",
+    "check_pace",
     "device_clock_serves",
     "probe_device_clock",
 ]
@@ -42,6 +43,13 @@ def check_clock_mode(mode: str) -> str:
     if mode not in CLOCK_MODES:
         raise ClockError(f"clock must be one of {', '.join(CLOCK_MODES)}, got {mode!r}")
     return mode
+
+
+def check_pace(pace: float | None) -> float | None:
+    """``pace`` if None or a positive finite factor, else :class:`ClockError`."""
+    if pace is not None and not (math.isfinite(pace) and pace > 0):
+        raise ClockError(f"pace must be a positive factor, got {pace!r}")
+    return pace
 
 
 class LoopClock(Protocol):
@@ -109,8 +117,7 @@ class DeviceClock:
     """
 
     def __init__(self, device: Device, *, pace: float | None = None, stall_s: float = 10.0):
-        if pace is not None and not (math.isfinite(pace) and pace > 0):
-            raise ClockError(f"pace must be a positive factor, got {pace!r}")
+        check_pace(pace)
         if not (math.isfinite(stall_s) and stall_s > 0):
             raise ClockError(f"stall_s must be positive, got {stall_s!r}")
         self.device = device

@@ -44,6 +44,7 @@ from .clock import (
     DeviceClock,
     LoopClock,
     check_clock_mode,
+    check_pace,
     device_clock_serves,
 )
 from .safety import Fault, SafetyLayer
@@ -92,8 +93,7 @@ class LoopConfig:
 
     def __post_init__(self) -> None:
         check_clock_mode(self.clock)
-        if self.pace is not None and not (math.isfinite(self.pace) and self.pace > 0):
-            raise ClockError(f"pace must be a positive factor, got {self.pace!r}")
+        check_pace(self.pace)
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 10_000):
             raise ValueError(f"rate must be in (0, 10000] Hz, got {self.rate_hz!r}")
         if not (math.isfinite(self.startup_timeout_s) and self.startup_timeout_s > 0):
@@ -353,7 +353,6 @@ def run_realtime(
         safety.fault(0.0, Fault.LINK, str(exc))
     clock_name = "wall"
     if explicit_clock:
-        assert clock is not None
         clock_name = "given"
     elif latest is not None and device_clock_serves(device, cfg.clock, cfg.rate_hz):
         clock = DeviceClock(device, pace=cfg.pace)
