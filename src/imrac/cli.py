@@ -19,6 +19,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from ._outputs import OutputError
 from .adaptive import AdaptiveError
 from .cli_args import number_arg
 from .cli_campaign import CampaignUsageError, add_campaign_parser
@@ -491,6 +492,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except (
         UsageError,
+        OutputError,
         PlantError,
         ControllerError,
         SimulationError,
