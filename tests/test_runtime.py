@@ -184,9 +184,10 @@ class Constant:
 
 
 def test_out_of_range_command_is_clamped_and_slew_limited() -> None:
-    ref = np.zeros((10, 4))
-    # (Full voltage spins these fast joints beyond the 10 rad/s default within milliseconds.)
-    cfg = SafetyConfig(slew_v_per_s=3000.0, max_speed_rad_s=1e3)
+    # Full voltage spins these fast joints past the 10 rad/s default within milliseconds, and
+    # past the highest limit allowed (20 rad/s) after 9 ms: 8 periods, the top speed allowed.
+    ref = np.zeros((8, 4))
+    cfg = SafetyConfig(slew_v_per_s=3000.0, max_speed_rad_s=20.0)
     rep, spy, samples, _ = run(ref, Constant(-100.0), safety=SafetyLayer(4, cfg))
     assert rep.final_state == "completed", rep.faults
     # -100 V asked: at most 3 V more per millisecond, never beyond -12 V.

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from imrac.runtime import Fault, SafetyConfig, SafetyLayer
+from imrac.runtime.safety import SAFETY_RANGES
 from imrac.trajectories import DEFAULT_RANGE_OF_MOTION
 
 
@@ -70,7 +71,7 @@ def test_bad_configuration_refused() -> None:
 def test_soft_limit_warns_cuts_outward_then_faults_after_its_time() -> None:
     from imrac.runtime import Warning_
 
-    cfg = SafetyConfig(soft_limit_s=0.1, margin_rad=0.05, watchdog_s=1.0)
+    cfg = SafetyConfig(soft_limit_s=0.1, margin_rad=0.05, watchdog_s=0.5)
     s = SafetyLayer(2, cfg)
     hi_knee = cfg.limits.knee_rad[1]
     q = [0.0, hi_knee + 0.01]  # beyond the soft limit, inside the hard one
@@ -88,7 +89,7 @@ def test_soft_limit_warns_cuts_outward_then_faults_after_its_time() -> None:
 
 
 def test_back_inside_resets_the_soft_limit_timer() -> None:
-    cfg = SafetyConfig(soft_limit_s=0.1, watchdog_s=1.0)
+    cfg = SafetyConfig(soft_limit_s=0.1, watchdog_s=0.5)
     s = SafetyLayer(2, cfg)
     out = [0.0, cfg.limits.knee_rad[1] + 0.01]
     inside = [0.0, cfg.limits.knee_rad[1] - 0.01]
@@ -139,9 +140,32 @@ def test_speed_on_the_sensor_clock_not_the_arrival_clock() -> None:
 
 
 def test_timeout_holds_the_last_output_then_faults() -> None:
-    s = SafetyLayer(1, SafetyConfig(watchdog_s=0.05, slew_v_per_s=1e6))
+    s = SafetyLayer(1, SafetyConfig(watchdog_s=0.05, slew_v_per_s=1e5))
     s.check(0.0, [3.0], [0.0])
     assert s.check_timeout(0.03).voltage.tolist() == [3.0]
     d = s.check_timeout(0.0501)
     assert d.faults & Fault.STALE_MEASUREMENT and d.voltage.tolist() == [0.0]
     assert "link timeout" in s.events[-1].cause
+
+
+@pytest.mark.parametrize("name", sorted(SAFETY_RANGES))
+def test_every_setting_has_a_physical_range_and_nothing_outside_is_taken(name: str) -> None:
+    from imrac.runtime.safety import SafetyError
+
+    lo, hi, _unit = SAFETY_RANGES[name]
+    assert 0 < lo < hi < 1e6  # a range, and no setting reaches "off" (0 or a huge value)
+    for ok in (lo, hi):
+        assert getattr(SafetyConfig(**{name: ok}), name) == ok
+    # 1e308 would switch a link timeout or a speed limit off; 0, negatives, NaN and inf are
+    # not limits at all.
+    for bad in (lo / 2, hi * 2, 1e308, 0.0, -1.0, float("nan"), float("inf"), float("-inf")):
+        with pytest.raises(SafetyError, match=name):
+            SafetyConfig(**{name: bad})
+    with pytest.raises(SafetyError, match=name):
+        SafetyConfig(**{name: "1"})
+
+
+def test_defaults_sit_inside_their_ranges() -> None:
+    cfg = SafetyConfig()
+    for name, (lo, hi, _unit) in SAFETY_RANGES.items():
+        assert lo <= getattr(cfg, name) <= hi, name

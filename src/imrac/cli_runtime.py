@@ -78,6 +78,24 @@ def _gains(text: str, n: int) -> dict[str, tuple[float, ...]]:
 
 # --------------------------------------------------------------------------- imrac run
 
+# The safety settings a command line sets: flag, scale from SI, unit shown.
+_SAFETY_FLAGS = {
+    "max_speed_rad_s": ("--max-speed", 1.0, "rad/s"),
+    "watchdog_s": ("--link-timeout-ms", 1e3, "ms"),
+}
+
+
+def _safety_flag_message(exc: Exception) -> str:
+    """A :class:`~imrac.runtime.safety.SafetyError` in the words of the flag that caused it."""
+    from .runtime.safety import SAFETY_RANGES
+
+    text = str(exc)
+    for name, (flag, scale, unit) in _SAFETY_FLAGS.items():
+        if text.startswith(name):
+            lo, hi, _ = SAFETY_RANGES[name]
+            return f"{flag} must be in [{lo * scale:g}, {hi * scale:g}] {unit} (a protection)"
+    return text
+
 
 def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, Any]:
     """Everything the run needs, validated, before any device is opened.
@@ -95,7 +113,7 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
         plan_session,
     )
     from .hw.device import DeviceSpecError, parse_device_spec
-    from .runtime.safety import SafetyConfig
+    from .runtime.safety import SafetyConfig, SafetyError
     from .trajectories import TrajectoryError
 
     try:
@@ -148,9 +166,12 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
         )  # fmt: skip
     except ExperimentError as exc:
         raise RuntimeUsageError(str(exc)) from None
-    safety_cfg = SafetyConfig(
-        max_speed_rad_s=args.max_speed, watchdog_s=args.link_timeout_ms * 1e-3
-    )
+    try:
+        safety_cfg = SafetyConfig(
+            max_speed_rad_s=args.max_speed, watchdog_s=args.link_timeout_ms * 1e-3
+        )
+    except SafetyError as exc:
+        raise RuntimeUsageError(_safety_flag_message(exc)) from None
     exercise_kw: dict[str, Any] = {}
     if args.trajectory != "gait":
         path = Path(args.trajectory)

@@ -32,7 +32,25 @@ from ..trajectories import DEFAULT_RANGE_OF_MOTION, RangeOfMotion
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Fault", "SafetyConfig", "SafetyDecision", "SafetyLayer"]
+__all__ = ["SAFETY_RANGES", "Fault", "SafetyConfig", "SafetyDecision", "SafetyError", "SafetyLayer"]
+
+
+class SafetyError(ValueError):
+    """A safety setting outside its physical range (refused before any device is opened)."""
+
+
+SAFETY_RANGES: dict[str, tuple[float, float, str]] = {
+    # name: (lowest, highest, unit). Each range is what a worn exoskeleton can use; the
+    # upper ends are where a protection would no longer protect (docs/safety.md).
+    "margin_rad": (1e-3, 0.35, "rad"),  # hard limit at most 20 degrees past the range of motion
+    "soft_limit_s": (1e-3, 2.0, "s"),
+    "v_max": (0.1, 48.0, "V"),  # 12 V (the papers' supply) .. a 48 V driver
+    "slew_v_per_s": (1.0, 1e5, "V/s"),  # 0 to 12 V in no less than 0.12 ms
+    "max_speed_rad_s": (0.1, 20.0, "rad/s"),  # gait peaks near 7 rad/s (knee swing)
+    "watchdog_s": (1e-3, 0.5, "s"),  # the link timeout
+    "max_gain": (1e-3, 1e5, ""),
+}
+"""Physical range of every numeric :class:`SafetyConfig` setting: (low, high, unit)."""
 
 
 class Fault(enum.IntFlag):
@@ -51,6 +69,9 @@ class Fault(enum.IntFlag):
     """The microcontroller reported a fault (its watchdog, over-current)."""
     LINK = 128
     """The link to the device is gone (closed port, reset connection)."""
+    RECORDER = 256
+    """The session record can no longer be written (full disk, database gone): a run whose
+    record is being lost does not go on."""
 
 
 class Warning_(enum.IntFlag):
@@ -109,13 +130,13 @@ class SafetyConfig:
     max_gain: float = 1_000.0
 
     def __post_init__(self) -> None:
-        for name in (
-            "margin_rad", "soft_limit_s", "v_max", "slew_v_per_s", "max_speed_rad_s",
-            "watchdog_s", "max_gain",
-        ):  # fmt: skip
+        for name, (lo, hi, unit) in SAFETY_RANGES.items():
             v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number, got {v!r}")
+            # A value past the range does not loosen a protection: it is refused (a link
+            # timeout of 1e308 s or a speed limit of 1e308 rad/s would switch it off).
+            if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                shown = f"{v:.6g}" if isinstance(v, int | float) else repr(v)
+                raise SafetyError(f"{name} must be in [{lo:g}, {hi:g}] {unit}, got {shown}")
 
 
 @dataclass(frozen=True)
