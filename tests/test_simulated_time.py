@@ -92,6 +92,7 @@ class StallingRecorder:
         self.every, self.stall_s = every, stall_s
         self.samples: list[Sample] = []
         self.events: list[tuple[float, str, str]] = []
+        self.failure: str | None = None
 
     def append(self, sample: Sample) -> None:
         self.samples.append(sample)

@@ -231,6 +231,52 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
     return out
 
 
+def _check_port_free(spec: str) -> None:
+    """A serial device that does not exist or that another run holds is refused now, before
+    any work, and without opening it (opening resets an Arduino: the other run would lose
+    its device)."""
+    from .hw.device import parse_device_spec
+    from .hw.transport import port_in_use
+
+    kind, opts = parse_device_spec(spec)
+    if kind != "serial":
+        return
+    port = str(opts["port"])
+    if not os.path.exists(port):
+        raise RuntimeUsageError(f"--device {spec}: serial port {port} does not exist")
+    holder = port_in_use(port)
+    if holder is not None:
+        raise RuntimeUsageError(
+            f"--device {spec}: serial port {port} is in use by process {holder} (another run?)"
+        )
+
+
+def _check_record(db: str, duration_s: float, rate_hz: float) -> None:
+    """``--record``: a file that can be written, on a disk with room for the whole session."""
+    from ._outputs import OutputError, check_output_file, free_bytes
+
+    if "://" in db and not db.startswith("sqlite:///"):
+        return  # a database server: its own space
+    path = db[len("sqlite:///") :] if db.startswith("sqlite:///") else db
+    try:
+        check_output_file(path, "--record")
+    except OutputError as exc:
+        raise RuntimeUsageError(str(exc)) from None
+    need = duration_s * rate_hz * RECORD_BYTES_PER_PERIOD + RECORD_MARGIN_BYTES
+    free = free_bytes(path)
+    if free < need:
+        raise RuntimeUsageError(
+            f"--record {path}: {free / 1e6:.1f} MB free on its disk, a {duration_s:g} s session "
+            f"at {rate_hz:g} Hz needs about {need / 1e6:.1f} MB"
+        )
+
+
+# What a recorded period takes in SQLite (measured: docs/performance.md), and room for the
+# WAL's checkpoints: a session that cannot fit is refused before it starts.
+RECORD_BYTES_PER_PERIOD = 400
+RECORD_MARGIN_BYTES = 4_000_000
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from .hw.device import open_device
     from .hw.transport import LinkError
@@ -247,37 +293,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
             "--seed seeds the in-process virtual device (--device virtual); "
             "imrac virtual-device takes its own --seed"
         )
+    if args.record is not None:
+        _check_record(str(args.record), args.duration, args.rate)
+    _check_port_free(args.device)
     safety = SafetyLayer(4, plan["safety"])
     if args.realtime:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
         except (OSError, AttributeError) as exc:
             raise RuntimeUsageError(f"--realtime: cannot switch to SCHED_FIFO: {exc}") from None
-    # The device first: a port that does not open is bad input, and nothing is recorded.
-    try:
-        # A virtual leg is built from the same (identified) models as the controllers, stepped
-        # at the loop's period.
-        device = open_device(
-            args.device, counts_per_rev=args.counts_per_rev, lockstep=args.clock != "wall",
-            rate_hz=args.rate, seed=args.seed or 0, models=plan["models"] or None,
-        )  # fmt: skip
-    except LinkError as exc:
-        raise RuntimeUsageError(str(exc)) from None
-    try:
-        # Whether the clock asked for can run on this device: known before anything is
-        # designed or recorded.  Not through the relay unless --clock device asks: a PC that
-        # has spoken and then stays silent for 100 ms (building the plan) is dropped by it.
-        if plan["kind"] != "tcp" or args.clock == "device":
-            probe_device_clock(device, args.clock, args.rate)
-    except (ClockError, LinkError) as exc:
-        device.close()
-        raise RuntimeUsageError(str(exc)) from None
-    try:
-        plan.update(plan["finish"]())
-    except BaseException:
-        device.send_zero()
-        device.close()
-        raise
+    # Everything that takes time comes before the device is opened (the design, the
+    # recorder's writer process): a real device's watchdog and link timeout start with it.
+    plan.update(plan["finish"]())
     recorder = None
     if args.record is not None:
         meta = {
@@ -300,9 +327,29 @@ def _cmd_run(args: argparse.Namespace) -> int:
         try:
             recorder = SessionRecorder(str(args.record), meta)
         except StoreError as exc:
-            device.send_zero()
-            device.close()
             raise RuntimeUsageError(str(exc)) from None
+    try:
+        # A virtual leg is built from the same (identified) models as the controllers, stepped
+        # at the loop's period.
+        device = open_device(
+            args.device, counts_per_rev=args.counts_per_rev, lockstep=args.clock != "wall",
+            rate_hz=args.rate, seed=args.seed or 0, models=plan["models"] or None,
+        )  # fmt: skip
+    except LinkError as exc:
+        if recorder is not None:
+            recorder.discard()
+        raise RuntimeUsageError(str(exc)) from None
+    try:
+        # Whether the clock asked for can run on this device: known before any motion, and
+        # the session is then taken back.  Not through the relay unless --clock device asks:
+        # a PC that has spoken and then stays silent for 100 ms is dropped by it.
+        if plan["kind"] != "tcp" or args.clock == "device":
+            probe_device_clock(device, args.clock, args.rate)
+    except (ClockError, LinkError) as exc:
+        device.close()
+        if recorder is not None:
+            recorder.discard()
+        raise RuntimeUsageError(str(exc)) from None
     estop = threading.Event()
     with stop_signals(on_usr1=estop.set) as stop:
         # From here on Ctrl-C / SIGTERM stop the motors and SIGUSR1 is an e-stop.
@@ -323,7 +370,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             )  # fmt: skip
         except ClockError as exc:
             if recorder is not None:
-                recorder.close("no_device", {"error": str(exc)})
+                recorder.discard()
             raise RuntimeUsageError(str(exc)) from None
         finally:
             device.close()
@@ -333,10 +380,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out["initial_gains"] = plan["initial_gains"]
     out["trajectory"] = plan["trajectory"]
     out["robust_mit"] = not args.plain_mit
+    lost = None
     if recorder is not None:
-        recorder.close(report.final_state, out)
+        summary = recorder.close(report.final_state, out)
         out["session_id"] = recorder.session_id
         out["record"] = str(args.record)
+        out["recording"] = summary.to_dict()
+        if summary.error is not None or summary.lost_samples or not summary.outcome_recorded:
+            lost = summary
+            if report.final_state == "completed":  # the record failed while closing
+                out["final_state"] = "fault"
     if args.json:
         print(json.dumps(json_value(out), indent=2))
     else:
@@ -358,8 +411,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"{j:<5} ME {t['me']:.4f}  AE {t['ae']:.4f}  RMS {t['rms']:.4f} rad")
         for f in report.faults:
             print(f"fault at {f['t_s']:.3f} s: {f['cause']}")
-        if recorder is not None:
+        if recorder is not None and lost is None:
             print(f"recorded session {recorder.session_id} in {args.record}")
+    if lost is not None:
+        # On stderr as well as in the report: a record with holes is never reported as whole.
+        print(
+            f"imrac run: {lost.error or 'recording incomplete'}: stored {lost.stored_samples} of "
+            f"{lost.sent_samples} periods in session {lost.session_id} of {args.record}"
+            + ("" if lost.outcome_recorded else "; its outcome could not be stored"),
+            file=sys.stderr,
+        )
+        return EXIT_FAULT
     return EXIT_FAULT if report.final_state in ("fault", "no_device") else 0
 
 
@@ -502,8 +564,10 @@ def _cmd_sessions(args: argparse.Namespace) -> int:
         return 0
     print(f"{'id':>4} {'controller':<10} {'device':<24} {'samples':>8}  final state")
     for r in rows:
+        # A session with no outcome was cut off (the process killed, its disk full).
+        state = r["final_state"] or "unfinished"
         print(f"{r['id']:>4} {r['controller']:<10} {r['device'][:24]:<24} {r['samples']:>8}  "
-              f"{r['final_state']}")  # fmt: skip
+              f"{state}")  # fmt: skip
     return 0
 
 

@@ -24,6 +24,7 @@ __all__ = [
     "TcpTransport",
     "Transport",
     "VirtualTransport",
+    "port_in_use",
 ]
 
 DEFAULT_BAUD = 1_000_000
@@ -53,6 +54,34 @@ class Transport(Protocol):
         ...
 
 
+def port_in_use(port: str) -> int | None:
+    """The process holding ``port``'s exclusive lock (an imrac run has it open), or None.
+
+    Read from ``/proc/locks`` without opening the port: opening a serial port raises DTR,
+    which resets an Arduino, and the run holding it would lose its device.  Elsewhere than
+    Linux, None (the exclusive open still refuses a second user).
+    """
+    import os
+
+    try:
+        st = os.stat(port)
+        with open("/proc/locks", encoding="ascii", errors="replace") as fh:
+            lines = fh.read().splitlines()
+    except OSError:
+        return None
+    dev = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
+    for line in lines:
+        # "1: FLOCK  ADVISORY  WRITE 4242 00:19:7 0 EOF" (a blocked waiter has "->")
+        parts = line.split()
+        if "->" in parts or len(parts) < 6 or parts[1] != "FLOCK" or parts[5] != dev:
+            continue
+        try:
+            return int(parts[4])
+        except ValueError:
+            return None
+    return None
+
+
 class SerialTransport:
     """A serial port through pyserial (USB-serial to the Arduino, or a pseudo-terminal).
 
@@ -68,6 +97,9 @@ class SerialTransport:
         import serial  # pyserial: imported here so the numerics never pull it in
 
         self._serial_exc: type[Exception] = serial.SerialException
+        holder = port_in_use(port)
+        if holder is not None:
+            raise LinkError(f"serial port {port} is in use by process {holder} (another run?)")
         try:
             self._port = serial.Serial(port, baud, timeout=0, write_timeout=0.1, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:

@@ -128,6 +128,12 @@ class Recorder(Protocol):
         """Record a fault, warning or note."""
         ...
 
+    @property
+    def failure(self) -> str | None:
+        """Why recording failed, or None: read every period (must be cheap); a failure is a
+        fault (motors to zero), since a session whose record is being lost must not go on."""
+        ...
+
 
 @dataclass
 class RunReport:
@@ -400,6 +406,10 @@ def run_realtime(
                     break
                 if estop is not None and estop.is_set():
                     safety.estop(t, "stop request")
+                if recorder is not None and not safety.faults & Fault.RECORDER:
+                    lost = recorder.failure
+                    if lost is not None:
+                        safety.fault(t, Fault.RECORDER, lost)
                 got = device.receive()
                 if got:
                     latest = got[-1]

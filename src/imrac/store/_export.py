@@ -12,19 +12,26 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.exc import SQLAlchemyError
 
-from ._schema import SAMPLE_COLUMNS, StoreError, engine_for, events, samples, sessions
+from ._schema import (
+    SAMPLE_COLUMNS,
+    StoreError,
+    _first_line,
+    engine_for,
+    events,
+    samples,
+    sessions,
+)
 
 __all__ = ["export_session", "list_sessions", "load_session"]
 
 
 def _not_a_store(db: str, exc: Exception) -> StoreError:
-    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-    return StoreError(f"{db} is not an imrac session store ({first})")
+    return StoreError(f"{db} is not an imrac session store ({_first_line(exc)})")
 
 
 def list_sessions(db: str) -> list[dict[str, Any]]:
     """Every session with its outcome and sample count, oldest first (reading only)."""
-    engine = engine_for(db, create=False)
+    engine = engine_for(db, create=False, readonly=True)
     try:
         with engine.connect() as conn:
             counts: dict[int, int] = {
@@ -55,7 +62,7 @@ def load_session(db: str, session_id: int) -> dict[str, Any]:
     ``rows`` are tuples in ``columns`` order; the gains are expanded into one column each,
     named by the session's ``gain_names``.
     """
-    engine = engine_for(db, create=False)
+    engine = engine_for(db, create=False, readonly=True)
     try:
         with engine.connect() as conn:
             meta = conn.execute(select(sessions).where(sessions.c.id == session_id)).mappings()

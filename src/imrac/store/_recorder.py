@@ -5,13 +5,22 @@ packed sample to a pipe; a writer process commits whatever has arrived every ``c
 (25 ms by default) in one transaction.  SQLite in WAL mode makes each commit durable against
 the process being killed, so a killed run loses at most the samples of the last commit
 interval (well inside the 100 ms the runtime promises).
+
+A commit that fails (a full disk, a database gone) is never silent: the writer raises
+:attr:`SessionRecorder.failure` (a shared flag the loop reads every period: it faults, the
+motors go to zero), tries to record the fault itself in a transaction of its own, and counts
+exactly what was stored, so the run's report can say what was lost
+(:meth:`SessionRecorder.close` returns it).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
+import os
 import time
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -20,9 +29,17 @@ from sqlalchemy import insert, update
 
 from ..metrics._json import json_value
 from ..runtime.loop import Sample
-from ._schema import SAMPLE_COLUMNS, StoreError, engine_for, events, samples, sessions
+from ._schema import (
+    SAMPLE_COLUMNS,
+    StoreError,
+    _first_line,
+    engine_for,
+    events,
+    samples,
+    sessions,
+)
 
-__all__ = ["SessionRecorder"]
+__all__ = ["RecordSummary", "SessionRecorder"]
 
 _N_FIXED = 2 + len(SAMPLE_COLUMNS) + 2  # k, t_s, the joint columns, faults, mcu_faults
 
@@ -57,27 +74,67 @@ def _unpack(session_id: int, data: bytes) -> dict[str, Any]:
     return row
 
 
+# Shared flags between the writer and the loop (one byte each: read every period for free).
+_OK, _FAILED = 0, 1
+
+
 def _writer_main(
-    conn: Connection, ready: Any, db: str, session_id: int, commit_every_s: float
-) -> None:
+    conn: Connection, ready: Any, db: str, session_id: int, commit_every_s: float,
+    shared: Any, back: Connection,
+) -> None:  # fmt: skip
     """The writer process: commit what arrived every ``commit_every_s``, until told to stop
-    or the parent is gone (then commit what arrived and exit)."""
-    engine = engine_for(db)
+    or the parent is gone (then commit what arrived and exit).
+
+    ``shared`` holds ``[failed, stored samples, outcome recorded]``; ``back`` carries the
+    first error's text to the parent."""
+    engine = engine_for(db, create=False)
     ready.set()
     rows: list[dict[str, Any]] = []
     evs: list[dict[str, Any]] = []
     updates: dict[str, Any] = {}
+    failed = False
 
-    def commit() -> None:
+    def fail(exc: BaseException) -> None:
+        nonlocal failed
+        failed = True
+        shared[0] = _FAILED
+        with contextlib.suppress(OSError):
+            back.send_bytes(f"recording failed: {_first_line(exc)}".encode())
+        # The fault itself, where the disk still allows it: a small transaction of its own.
+        with contextlib.suppress(Exception), engine.begin() as c:
+            c.execute(insert(events).values(session_id=session_id, t_s=None, kind="fault",
+                      cause=f"recording failed: {_first_line(exc)}"))  # fmt: skip
+            c.execute(update(sessions).where(sessions.c.id == session_id)
+                      .values(final_state="fault"))  # fmt: skip
+
+    def commit(final: bool = False) -> None:
+        if failed:
+            # What arrives after a failed commit is counted as lost (never half-stored);
+            # only the outcome (a few hundred bytes) is tried once more at the end.
+            rows.clear()
+            if not final:
+                evs.clear()
+                return
         if not (rows or evs or updates):
             return
-        with engine.begin() as c:
-            if rows:
-                c.execute(insert(samples), rows)
-            if evs:
-                c.execute(insert(events), evs)
-            if updates:
-                c.execute(update(sessions).where(sessions.c.id == session_id).values(**updates))
+        try:
+            with engine.begin() as c:
+                if rows:
+                    c.execute(insert(samples), rows)
+                if evs:
+                    c.execute(insert(events), evs)
+                if updates:
+                    c.execute(update(sessions).where(sessions.c.id == session_id)
+                              .values(**updates))  # fmt: skip
+        except Exception as exc:  # a full disk, a database gone: sqlalchemy's many types
+            if not failed:
+                fail(exc)
+            rows.clear()
+            evs.clear()
+            return
+        shared[1] += len(rows)
+        if "final_state" in updates:
+            shared[2] = 1
         rows.clear()
         evs.clear()
         updates.clear()
@@ -97,15 +154,56 @@ def _writer_main(
                                     "kind": msg["what"], "cause": msg["cause"]})  # fmt: skip
                     else:
                         updates[msg["column"]] = msg["value"]
-                else:
+                elif not failed:
                     rows.append(_unpack(session_id, data))
                 if time.monotonic() >= deadline:
                     break
         except (EOFError, OSError):
             running = False  # the parent is gone: keep what it sent
-        commit()
+        commit(final=not running)
         deadline = time.monotonic() + commit_every_s
     engine.dispose()
+
+
+@dataclass(frozen=True)
+class RecordSummary:
+    """What a recorder stored: the run's report says it, so nothing is lost silently."""
+
+    session_id: int
+    sent_samples: int
+    stored_samples: int
+    error: str | None
+    """The first failure (``recording failed: database or disk is full``), or None."""
+    outcome_recorded: bool
+    """Whether the session's outcome and report reached the database."""
+
+    @property
+    def lost_samples(self) -> int:
+        """Samples the loop handed over that are not in the database."""
+        return self.sent_samples - self.stored_samples
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary (with ``lost_samples``)."""
+        return {
+            "session_id": self.session_id, "sent_samples": self.sent_samples,
+            "stored_samples": self.stored_samples, "lost_samples": self.lost_samples,
+            "error": self.error, "outcome_recorded": self.outcome_recorded,
+        }  # fmt: skip
+
+
+def _sqlite_file(db: str) -> str | None:
+    """The file of an SQLite ``db`` (a bare path or ``sqlite:///PATH``), else None."""
+    if "://" not in db:
+        return db
+    if db.startswith("sqlite:///"):
+        return db[len("sqlite:///") :] or None
+    return None
+
+
+def _remove_sqlite(path: str) -> None:
+    for suffix in ("", "-wal", "-shm", "-journal"):
+        with contextlib.suppress(OSError):
+            os.unlink(path + suffix)
 
 
 class SessionRecorder:
@@ -115,6 +213,10 @@ class SessionRecorder:
     commits every ``commit_every_s``.  A separate process, not a thread: a writer thread
     holding the GIL would delay control periods by milliseconds.  If the control process is
     killed, the writer still commits what it had received.
+
+    A session that never moved a motor (the device did not open, its clock was refused) is
+    taken back with :meth:`discard`: nothing is left of it, not even a database file this
+    recorder created.
 
     Parameters
     ----------
@@ -126,50 +228,100 @@ class SessionRecorder:
     commit_every_s : float
         Longest time between commits (what a killed process can lose).
 
+    Raises
+    ------
+    StoreError
+        The database cannot be opened or written (nothing is left behind: a database file
+        this call created is removed).
+
     Examples
     --------
     >>> import tempfile, os
     >>> path = os.path.join(tempfile.mkdtemp(), "s.db")
     >>> rec = SessionRecorder(path, {"device": "virtual", "controller": "pd", "rate_hz": 1e3})
     >>> rec.event(0.0, "note", "hello")
-    >>> rec.close("completed", {"samples": 0})
+    >>> rec.close("completed", {"samples": 0}).stored_samples
+    0
     >>> rec.session_id
     1
     """
 
     def __init__(self, db: str, meta: dict[str, Any], commit_every_s: float = 0.025) -> None:
         self.db = db
-        engine = engine_for(db)
+        self._closed = True
+        file = _sqlite_file(db)
+        self._created_file = file if file is not None and not os.path.exists(file) else None
         row = {k: v for k, v in meta.items() if k != "settings"}
         row["settings"] = json.dumps(json_value(meta.get("settings", {})))
         row["started_at"] = time.time()
         try:
-            with engine.begin() as conn:
-                result = conn.execute(insert(sessions).values(**row))
-                pk = result.inserted_primary_key
-                assert pk is not None
-                self.session_id = int(pk[0])
-        finally:
-            engine.dispose()
+            engine = engine_for(db)
+            try:
+                with engine.begin() as conn:
+                    result = conn.execute(insert(sessions).values(**row))
+                    pk = result.inserted_primary_key
+                    assert pk is not None
+                    self.session_id = int(pk[0])
+            except Exception as exc:  # a full disk, a value the column cannot hold
+                raise StoreError(f"cannot record in {db!r}: {_first_line(exc)}") from None
+            finally:
+                engine.dispose()
+        except StoreError:
+            if self._created_file is not None:
+                _remove_sqlite(self._created_file)
+            raise
         ctx = multiprocessing.get_context("spawn")  # never fork a process that has threads
         here, there = ctx.Pipe(duplex=False)
+        back_here, back_there = ctx.Pipe(duplex=False)
         ready = ctx.Event()
         self._conn = there
+        self._back = back_here
+        # [failed, stored samples, outcome recorded]: read by the loop without a system call.
+        self._shared = ctx.Array("q", 3, lock=False)
+        self._sent = 0
+        self._error: str | None = None
         self._proc = ctx.Process(
             target=_writer_main,
-            args=(here, ready, db, self.session_id, float(commit_every_s)),
+            args=(
+                here,
+                ready,
+                db,
+                self.session_id,
+                float(commit_every_s),
+                self._shared,
+                back_there,
+            ),
             name="imrac-recorder",
         )
         self._proc.start()
         here.close()
+        back_there.close()
         # Until the writer reads, the pipe holds ~0.2 s of samples; then the loop would block.
         if not ready.wait(timeout=60) or not self._proc.is_alive():
             self._proc.kill()
             raise StoreError(f"the session writer for {db!r} did not start")
         self._closed = False
 
+    @property
+    def failure(self) -> str | None:
+        """Why recording failed (the loop faults on it), or None while all is stored."""
+        if self._error is None and self._shared[0] == _FAILED:
+            self._error = "recording failed"
+            with contextlib.suppress(OSError, EOFError):
+                if self._back.poll(1.0):
+                    self._error = self._back.recv_bytes().decode(errors="replace")
+        return self._error
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self._conn.send_bytes(data)
+        except OSError as exc:  # the writer is gone (killed, crashed): that too is a failure
+            if self._error is None:
+                self._error = f"recording failed: the session writer is gone ({exc})"
+            self._shared[0] = _FAILED
+
     def _control(self, msg: dict[str, Any]) -> None:
-        self._conn.send_bytes(json.dumps(json_value(msg)).encode())
+        self._send(json.dumps(json_value(msg)).encode())
 
     def mark_start(self) -> None:
         """Set the session's start time to now (call at the first control period)."""
@@ -181,25 +333,68 @@ class SessionRecorder:
 
     def append(self, sample: Sample) -> None:
         """Send one period to the writer (a few microseconds)."""
-        self._conn.send_bytes(_pack(sample))
+        self._sent += 1
+        if self._shared[0] != _FAILED:
+            self._send(_pack(sample))
 
     def event(self, t_s: float, kind: str, cause: str) -> None:
         """Record a fault, warning or note."""
         t = float(t_s) if np.isfinite(t_s) else None
         self._control({"kind": "event", "t_s": t, "what": kind, "cause": cause})
 
-    def close(self, final_state: str, report: dict[str, Any] | None = None) -> None:
-        """Flush everything, then store the outcome and the report."""
-        if self._closed:
-            return
-        self._closed = True
-        self._control({"kind": "update", "column": "ended_at", "value": time.time()})
-        self._control({"kind": "update", "column": "final_state", "value": final_state})
-        self._control(
-            {"kind": "update", "column": "report", "value": json.dumps(json_value(report or {}))}
-        )
+    def _stop_writer(self) -> None:
         self._control({"kind": "stop"})
         self._conn.close()
         self._proc.join(timeout=60)
-        if self._proc.exitcode != 0:
-            raise StoreError(f"the session writer failed (exit code {self._proc.exitcode})")
+        if self._proc.is_alive():  # pragma: no cover - a writer stuck on a dead database
+            self._proc.kill()
+            self._proc.join()
+        if self._proc.exitcode != 0 and self._error is None:
+            self._error = f"recording failed: the session writer exited with {self._proc.exitcode}"
+
+    def close(self, final_state: str, report: dict[str, Any] | None = None) -> RecordSummary:
+        """Flush everything, store the outcome and the report; say what was stored.
+
+        Never raises for a failed write: the returned :class:`RecordSummary` tells (its
+        ``error``, ``lost_samples``, ``outcome_recorded``)."""
+        if not self._closed:
+            self._closed = True
+            self._control({"kind": "update", "column": "ended_at", "value": time.time()})
+            self._control({"kind": "update", "column": "final_state", "value": final_state})
+            self._control(
+                {
+                    "kind": "update",
+                    "column": "report",
+                    "value": json.dumps(json_value(report or {})),
+                }
+            )
+            self._stop_writer()
+        return self.summary()
+
+    def summary(self) -> RecordSummary:
+        """What is stored so far (final after :meth:`close`)."""
+        error = self.failure
+        return RecordSummary(
+            session_id=self.session_id, sent_samples=self._sent,
+            stored_samples=int(self._shared[1]), error=error,
+            outcome_recorded=bool(self._shared[2]),
+        )  # fmt: skip
+
+    def discard(self) -> None:
+        """Take the session back before any motion: its rows go, and a database file this
+        recorder created is removed (a refused run leaves nothing behind)."""
+        if not self._closed:
+            self._closed = True
+            self._stop_writer()
+        if self._created_file is not None:
+            _remove_sqlite(self._created_file)
+            return
+        with contextlib.suppress(Exception):
+            engine = engine_for(self.db, create=False)
+            try:
+                with engine.begin() as c:
+                    c.execute(events.delete().where(events.c.session_id == self.session_id))
+                    c.execute(samples.delete().where(samples.c.session_id == self.session_id))
+                    c.execute(sessions.delete().where(sessions.c.id == self.session_id))
+            finally:
+                engine.dispose()

@@ -7,6 +7,9 @@
 
 from __future__ import annotations
 
+import os
+import sqlite3
+import urllib.parse
 from typing import Any
 
 from sqlalchemy import (
@@ -98,8 +101,15 @@ events = Table(
 
 
 def _first_line(exc: BaseException) -> str:
-    # sqlalchemy appends "(Background on this error at: ...)" on a second line.
-    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    # sqlalchemy appends "(Background on this error at: ...)" on a second line, and starts
+    # with the driver's class, "(sqlite3.OperationalError) database or disk is full".
+    text = str(exc).strip()
+    if not text:
+        return type(exc).__name__
+    line = text.splitlines()[0]
+    if line.startswith("(") and ") " in line:
+        line = line.split(") ", 1)[1]
+    return line if len(line) <= 200 else line[:197] + "..."
 
 
 def database_url(db: str) -> str:
@@ -111,14 +121,32 @@ def database_url(db: str) -> str:
     return f"sqlite:///{db}"
 
 
-def engine_for(db: str, create: bool = True) -> Engine:
+def engine_for(db: str, create: bool = True, readonly: bool = False) -> Engine:
     """Engine for ``db`` (path, ``sqlite:///PATH`` or ``postgresql://...``), tables created.
 
     SQLite runs in WAL mode with ``synchronous=NORMAL``: a committed transaction survives the
     process being killed, and readers (the clinician interface) never block the writer.
+
+    ``readonly`` (SQLite): opened read-only, as readers must: reading never creates or
+    changes a file (an empty or foreign file stays as it was, and is refused when queried).
     """
     url = database_url(db)
     kwargs: dict[str, Any] = {}
+    if url.startswith("sqlite") and readonly:
+        path = url[len("sqlite:///") :]
+        if not path or path == ":memory:":
+            raise StoreError(f"cannot read database {db!r}: no file")
+        if not os.path.isfile(path):
+            raise StoreError(f"{db} is not a database file")
+        uri = "file:" + urllib.parse.quote(os.path.abspath(path)) + "?mode=ro"
+        try:
+            engine = create_engine(
+                "sqlite://",
+                creator=lambda: sqlite3.connect(uri, uri=True, check_same_thread=False, timeout=30),
+            )
+        except Exception as exc:  # pragma: no cover - sqlite3 is always there
+            raise StoreError(f"cannot use database {db!r}: {_first_line(exc)}") from None
+        return engine
     if url.startswith("sqlite"):
         kwargs["connect_args"] = {"check_same_thread": False, "timeout": 30}
     try:
