@@ -6,7 +6,7 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["number_arg", "seed_arg"]
+__all__ = ["number_arg", "record_id", "seed_arg"]
 
 
 def number_arg(
@@ -55,3 +55,27 @@ def seed_arg(text: str) -> int:
     if not 0 <= v < 2**32:
         raise argparse.ArgumentTypeError(f"--seed must be in 0..4294967295, got {text!r}")
     return v
+
+
+def record_id(name: str) -> Callable[[str], int]:
+    """An argparse ``type`` for a database record number ``name`` (``--patient-id``,
+    ``--session``): an integer in [1, 2**63), what every store's INTEGER key holds.
+
+    Examples
+    --------
+    >>> record_id("--session")("3")
+    3
+    """
+
+    def conv(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{name} must be an integer, got {text[:40]!r}"
+            ) from None
+        if not 1 <= v < 2**63:
+            raise argparse.ArgumentTypeError(f"{name} must be in 1..{2**63 - 1}, got {text[:40]}")
+        return v
+
+    return conv

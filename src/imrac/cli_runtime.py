@@ -20,7 +20,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from .cli_args import number_arg, seed_arg
+from .cli_args import number_arg, record_id, seed_arg
 from .metrics._json import json_value
 
 __all__ = ["EXIT_FAULT", "RuntimeUsageError", "add_runtime_parsers"]
@@ -633,7 +633,8 @@ def add_runtime_parsers(sub: Any) -> None:
         "--seed", type=seed_arg, help="seeds the virtual device's noise (--device virtual)"
     )
     r.add_argument("--record", metavar="DB", help="session store: SQLite path or database URL")
-    r.add_argument("--patient-id", type=int, help="patient the session belongs to")
+    r.add_argument("--patient-id", type=record_id("--patient-id"),
+                   help="patient the session belongs to")  # fmt: skip
     r.add_argument("--json", action="store_true", help="print one JSON object")
     r.set_defaults(func=_cmd_run)
 
@@ -695,6 +696,6 @@ def add_runtime_parsers(sub: Any) -> None:
 
     e = sub.add_parser("export", help="export one recorded session to CSV or Parquet")
     e.add_argument("--db", required=True)
-    e.add_argument("--session", required=True, type=int)
+    e.add_argument("--session", required=True, type=record_id("--session"))
     e.add_argument("--out", required=True, help="FILE.csv or FILE.parquet")
     e.set_defaults(func=_cmd_export)

@@ -3,14 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import getpass
 import ipaddress
+import os
 import sys
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
+
+from .cli_args import record_id
 
 __all__ = ["WebUsageError", "add_web_parsers"]
 
 MIN_PASSWORD = 10
+MAX_PASSWORD = 1024
 
 
 class WebUsageError(Exception):
@@ -18,11 +25,57 @@ class WebUsageError(Exception):
 
 
 def _db_arg(db: str) -> str:
-    if db.startswith("sqlite:///"):
+    """``--db`` checked before anything is opened: a URL of a kind the store serves, and for
+    SQLite a file that is a database or can become one (a binary or text file is not)."""
+    shown = repr(db) if len(db) <= 120 else repr(db[:117] + "...")
+    if "://" in db and not db.startswith(("sqlite:///", "postgresql", "postgres")):
+        raise WebUsageError(f"--db must be sqlite:///PATH or postgresql://..., got {shown}")
+    if "://" in db and not db.startswith("sqlite:///"):
         return db
-    if "://" in db and not db.startswith(("postgresql", "postgres")):
-        raise WebUsageError(f"--db must be sqlite:///PATH or postgresql://..., got {db!r}")
+    path = db[len("sqlite:///") :] if db.startswith("sqlite:///") else db
+    if not path:
+        raise WebUsageError("--db needs a database file, got ''")
+    from ._outputs import OutputError, check_output_file
+
+    try:
+        check_output_file(path, "--db")
+    except OutputError as exc:
+        raise WebUsageError(str(exc)) from None
+    p = Path(path)
+    if p.is_file() and p.stat().st_size > 0:
+        with p.open("rb") as fh:
+            if fh.read(16) != b"SQLite format 3\x00":
+                raise WebUsageError(f"--db {shown} is not an SQLite database")
     return db
+
+
+@contextlib.contextmanager
+def _created_on_error(db: str) -> Iterator[None]:
+    """A database file this command creates is removed again if the command fails."""
+    path = None
+    if "://" not in db or db.startswith("sqlite:///"):
+        path = db[len("sqlite:///") :] if db.startswith("sqlite:///") else db
+        if os.path.exists(path):
+            path = None
+    try:
+        yield
+    except BaseException:
+        if path is not None:
+            for suffix in ("", "-wal", "-shm", "-journal"):
+                with contextlib.suppress(OSError):
+                    os.unlink(path + suffix)
+        raise
+
+
+def _store_error(db: str, exc: Exception) -> WebUsageError:
+    from .store import StoreError
+
+    if isinstance(exc, StoreError):
+        return WebUsageError(str(exc))
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    if first.startswith("(") and ") " in first:
+        first = first.split(") ", 1)[1]
+    return WebUsageError(f"cannot use database {db[:120]!r}: {first[:200]}")
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
@@ -43,18 +96,27 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     from .web import create_app
 
-    app = create_app(db)
+    try:
+        with _created_on_error(db):
+            app = create_app(db)
+    except Exception as exc:  # an unreachable server, a locked or corrupt file
+        raise _store_error(db, exc) from None
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     return 0
 
 
 def _read_password(args: argparse.Namespace) -> str:
     if args.password_stdin or not sys.stdin.isatty():
-        pw = sys.stdin.readline().rstrip("\n")
+        try:
+            pw = sys.stdin.readline().rstrip("\n")
+        except UnicodeDecodeError:
+            raise WebUsageError("the password is not valid UTF-8 text") from None
     else:
         pw = getpass.getpass("password: ")
         if getpass.getpass("again: ") != pw:
             raise WebUsageError("the passwords differ")
+    if any("\udc80" <= c <= "\udcff" for c in pw):  # stdin decodes bad bytes as surrogates
+        raise WebUsageError("the password is not valid UTF-8 text")
     if len(pw) < MIN_PASSWORD:
         raise WebUsageError(f"the password must have at least {MIN_PASSWORD} characters")
     return pw
@@ -76,16 +138,28 @@ def _cmd_user_add(args: argparse.Namespace) -> int:
     if not args.name or len(args.name) > 100 or not args.name.isprintable():
         raise WebUsageError("the user name must be 1-100 printable characters")
     pw = _read_password(args)
-    engine = engine_for(db)
-    with Session(engine) as s:
-        if s.scalar(select(User).where(User.username == args.name)) is not None:
-            raise WebUsageError(f"user {args.name!r} exists already")
-        if args.patient_id is not None and s.get(Patient, args.patient_id) is None:
-            raise WebUsageError(f"no patient {args.patient_id}")
-        s.add(User(username=args.name, password_hash=hash_password(pw), role=args.role,
-                   patient_id=args.patient_id))  # fmt: skip
-        s.commit()
-    engine.dispose()
+    if len(pw) > MAX_PASSWORD or not pw.isprintable():
+        raise WebUsageError(
+            f"the password must be {MIN_PASSWORD}-{MAX_PASSWORD} printable characters"
+        )
+    try:
+        with _created_on_error(db):
+            engine = engine_for(db)
+            try:
+                with Session(engine) as s:
+                    if s.scalar(select(User).where(User.username == args.name)) is not None:
+                        raise WebUsageError(f"user {args.name!r} exists already")
+                    if args.patient_id is not None and s.get(Patient, args.patient_id) is None:
+                        raise WebUsageError(f"no patient {args.patient_id}")
+                    s.add(User(username=args.name, password_hash=hash_password(pw),
+                               role=args.role, patient_id=args.patient_id))  # fmt: skip
+                    s.commit()
+            finally:
+                engine.dispose()
+    except WebUsageError:
+        raise
+    except Exception as exc:  # StoreError, an unreachable server, a full disk
+        raise _store_error(db, exc) from None
     print(f"added {args.role} {args.name!r}")
     return 0
 
@@ -105,7 +179,8 @@ def add_web_parsers(sub: Any) -> None:
     )
     a.add_argument("name")
     a.add_argument("--role", required=True, choices=["physiotherapist", "patient"])
-    a.add_argument("--patient-id", type=int, help="the patient record of a patient account")
+    a.add_argument("--patient-id", type=record_id("--patient-id"),
+                   help="the patient record of a patient account")  # fmt: skip
     a.add_argument("--db", default="sqlite:///imrac.db")
     a.add_argument("--password-stdin", action="store_true", help="read the password from stdin")
     a.set_defaults(func=_cmd_user_add)
