@@ -102,7 +102,7 @@ BAD = [
     (["--encoder-cpr", "4096"], "need --sampled"),
     (["--t-end", "1e9"], "samples"),
     (["--dt", "1e-320"], "samples"),
-    (["--plant", "1e300,1,1,1,1"], "cannot"),
+    (["--plant", "1e300,1,1,1,1"], "outside"),
     (["--sampled", "--noise-std-rad", "0.01", "--seed", "-1"], "--seed"),
     (["--sampled", "--delay-samples", "100000"], "--delay-samples"),
     (["--pwm-bits", "40", "--sampled"], "pwm_bits"),

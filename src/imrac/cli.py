@@ -11,17 +11,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
 
-from ._outputs import OutputError
+from ._outputs import OutputError, check_output_dir, check_output_file
 from .adaptive import AdaptiveError
-from .cli_args import number_arg
+from .cli_args import number_arg, seed_arg
 from .cli_campaign import CampaignUsageError, add_campaign_parser
 from .cli_design import DesignUsageError, add_design_parser
 from .cli_experiment import ExperimentUsageError, add_experiment_parser
@@ -59,24 +59,72 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+MAX_MODEL_FILE_BYTES = 1_000_000
+"""A model file is a few hundred bytes; anything beyond 1 MB is not one (and is not read)."""
+
+
+def _shown(text: str, limit: int = 80) -> str:
+    """``repr(text)``, abbreviated: an error line names the input, never thousands of chars."""
+    return repr(text) if len(text) <= limit else repr(text[: limit - 3] + "...")
+
+
+def read_small_text(path_text: str, what: str, limit: int = MAX_MODEL_FILE_BYTES) -> str:
+    """The UTF-8 text of a small regular file, reading at most ``limit + 1`` bytes.
+
+    Raises :class:`UsageError` naming ``what`` for a missing file, a folder, a device or
+    pipe (``/dev/zero`` never ends), a file over ``limit``, an empty or a non-UTF-8 file.
+    """
+    shown = _shown(path_text)
+    path = Path(path_text)
+    try:
+        if not path_text or not path.exists():
+            raise UsageError(f"{what} {shown} does not exist")
+        if path.is_dir():
+            raise UsageError(f"{what} {shown} is a directory")
+        if not path.is_file():
+            raise UsageError(f"{what} {shown} is not a regular file")
+        with path.open("rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as exc:
+        raise UsageError(f"cannot read {what} {shown}: {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise UsageError(f"{what} {shown} is larger than {limit:,} bytes")
+    if not data.strip():
+        raise UsageError(f"{what} {shown} is empty")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise UsageError(f"{what} {shown} is not UTF-8 text") from None
+
+
 def load_model_file(path_text: str) -> JointModel:
     """A third-order model saved by ``imrac identify --save`` (JSON with ``b`` and ``a``)."""
     path = Path(path_text)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise PlantError(f"cannot read model file {path}: {exc.strerror or exc}") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PlantError(f"model file {path} is not JSON: {exc}") from None
+        text = read_small_text(path_text, "model file")
+    except UsageError as exc:
+        raise PlantError(str(exc)) from None
+    shown = _shown(path.name)
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PlantError(f"model file {shown} is not JSON: {exc}") from None
+    except RecursionError:  # [[[[... nested deeper than the parser's recursion limit
+        raise PlantError(f"model file {shown} is not a model: JSON nested too deeply") from None
     if not isinstance(doc, dict) or "b" not in doc or "a" not in doc:
-        raise PlantError(f"model file {path} needs keys 'b' and 'a' (as imrac identify saves)")
+        raise PlantError(f"model file {shown} needs keys 'b' and 'a' (as imrac identify saves)")
     a = doc["a"]
     if not isinstance(a, list) or len(a) != 4:
-        raise PlantError(f"model file {path}: 'a' must list the 4 coefficients a1..a4")
-    try:
-        values = [float(doc["b"]), *(float(x) for x in a)]
-    except (TypeError, ValueError):
-        raise PlantError(f"model file {path}: coefficients must be numbers") from None
+        raise PlantError(f"model file {shown}: 'a' must list the 4 coefficients a1..a4")
+    values = []
+    for x in (doc["b"], *a):
+        # bool is an int to float(); a string "1" is not a number in a JSON model.
+        if isinstance(x, bool) or not isinstance(x, int | float):
+            raise PlantError(f"model file {shown}: coefficients must be numbers")
+        try:
+            values.append(float(x))
+        except OverflowError:  # an integer with hundreds of digits
+            raise PlantError(f"model file {shown}: coefficient out of range") from None
     return JointModel(*values, name=f"file:{path.name}")
 
 
@@ -93,7 +141,9 @@ def parse_plant(text: str) -> JointModel:
             try:
                 values.append(float(raw))
             except ValueError:
-                raise PlantError(f"plant coefficient {name} is not a number: {raw!r}") from None
+                raise PlantError(
+                    f"plant coefficient {name} is not a number: {_shown(raw, 40)}"
+                ) from None
         return JointModel(*values, name=text)
     return get_preset(text)  # raises with the list of presets
 
@@ -137,19 +187,6 @@ def _fmt_complex(p: complex) -> str:
     return f"{p.real:.4g}{p.imag:+.4g}j"
 
 
-def _check_writable(path: Path, flag: str) -> None:
-    """Refuse, before any work, an output path that cannot be written."""
-    if path.suffix.lower() != ".png":
-        raise UsageError(f"{flag} must name a .png file, got {str(path)!r}")
-    if path.is_dir():
-        raise UsageError(f"{flag} {path} is a directory")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise UsageError(f"{flag}: directory {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise UsageError(f"{flag}: directory {parent} is not writable")
-
-
 def _chains(args: argparse.Namespace) -> tuple[ActuatorChain, SensorChain]:
     v_max = None if args.no_saturation else args.v_max
     bits = None if (args.pwm_bits == 0 or v_max is None) else args.pwm_bits
@@ -178,15 +215,15 @@ def _cmd_step(args: argparse.Namespace) -> int:
         )
     if args.delay_samples < 0 or args.delay_samples > MAX_PROBED_DELAY:
         raise UsageError(f"--delay-samples must be between 0 and {MAX_PROBED_DELAY}")
-    if args.seed < 0:
-        raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.seed is not None and not (args.sampled and args.noise_std_rad > 0):
+        raise UsageError("--seed seeds the measurement noise: it needs --sampled --noise-std-rad")
     if args.plot is not None:
-        _check_writable(Path(args.plot), "--plot")
+        check_output_file(args.plot, "--plot", (".png",))
     v_max = None if args.no_saturation else args.v_max
     controller = make_controller(args.controller, gains, dt=args.dt, u_max=v_max)
     if args.sampled:
         act, sen = _chains(args)
-        rng = np.random.default_rng(args.seed) if sen.needs_rng else None
+        rng = np.random.default_rng(args.seed or 0) if sen.needs_rng else None
         resp = step_response(
             plant, controller, t_end=args.t_end, dt=args.dt, view="sampled",
             actuator=act, sensor=sen, rng=rng,
@@ -260,15 +297,17 @@ def parse_bounds(text: str, names: Sequence[str]) -> Bounds:
         key, sep, rng = item.partition("=")
         lo_s, sep2, hi_s = rng.partition(":")
         if not sep or not sep2:
-            raise UsageError(f"--bounds item {item!r} is not of the form NAME=LO:HI")
+            raise UsageError(f"--bounds item {_shown(item, 40)} is not of the form NAME=LO:HI")
         canon = next((n for n in names if n.lower() == key.strip().lower()), None)
         if canon is None:
-            raise UsageError(f"--bounds: {key.strip()!r} is not a gain of this controller "
-                             f"({', '.join(names)})")  # fmt: skip
+            raise UsageError(f"--bounds: {_shown(key.strip(), 40)} is not a gain of this "
+                             f"controller ({', '.join(names)})")  # fmt: skip
         try:
             lo, hi = float(lo_s), float(hi_s)
         except ValueError:
-            raise UsageError(f"--bounds for {canon}: {rng!r} is not LO:HI numbers") from None
+            raise UsageError(
+                f"--bounds for {canon}: {_shown(rng, 40)} is not LO:HI numbers"
+            ) from None
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise UsageError(f"--bounds for {canon} must be finite")
         if lo > hi:
@@ -293,17 +332,19 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         raise UsageError(f"--dt {args.dt:g} s is longer than --t-end {args.t_end:g} s")
     if args.t_end / args.dt > MAX_SAMPLES:
         raise UsageError(f"--t-end / --dt gives more than {MAX_SAMPLES:,} samples")
-    if args.seed < 0:
-        raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
     if args.population is not None and args.population < 2:
         raise UsageError(f"--population must be at least 2, got {args.population}")
     if args.iterations is not None and args.iterations < 1:
         raise UsageError(f"--iterations must be at least 1, got {args.iterations}")
     search = args.method in ("ga", "pso", "de")
-    if not search and (args.bounds or args.population is not None or args.iterations is not None):
-        raise UsageError("--bounds, --population and --iterations apply to ga, pso and de")
+    if not search and (args.bounds or args.population is not None or args.iterations is not None
+                       or args.seed is not None):  # fmt: skip
+        raise UsageError(
+            "--bounds, --population, --iterations and --seed apply to ga, pso and de only"
+        )
+    seed = 0 if args.seed is None else args.seed
     if args.plot is not None:
-        _check_writable(Path(args.plot), "--plot")
+        check_output_file(args.plot, "--plot", (".png",))
     bounds = parse_bounds(args.bounds, names) if args.bounds else None
     ga_opts = pso_opts = None
     de_opts: dict[str, Any] = {}
@@ -316,11 +357,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     result = tune(
         plant, args.method, controller=args.controller, criterion=args.objective,
         t_end=args.t_end, dt=args.dt, saturate=args.saturate, bounds=bounds,
-        rng=np.random.default_rng(args.seed), ga_options=ga_opts, pso_options=pso_opts,
+        rng=np.random.default_rng(seed), ga_options=ga_opts, pso_options=pso_opts,
         de_options=de_opts,
     )  # fmt: skip
     rec = result.to_dict()
-    rec.update(plant=plant.name or str(plant), seed=args.seed, t_end_s=args.t_end, dt_s=args.dt)
+    rec.update(plant=plant.name or str(plant), seed=seed, t_end_s=args.t_end, dt_s=args.dt)
     if args.saturate:  # the loop the objective scored: sampled, ±12 V, no PWM quantisation
         resp = step_response(
             plant, make_controller(args.controller, result.gains), t_end=args.t_end,
@@ -358,9 +399,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a directory")
+    out = check_output_dir(args.out, "--out")
     print("Preset joint models (coefficients as printed in the papers)\n")
     _cmd_plants(argparse.Namespace(json=False))
     print(
@@ -390,12 +429,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import ReproduceError, check_output_dir, main_summary, reproduce
+    from .reproduce import ReproduceError, main_summary, reproduce
 
-    if args.seed < 0:
-        raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    check_output_dir(args.out, "--out")
     try:
-        check_output_dir(Path(args.out))
         result = reproduce(args.paper, Path(args.out), seed=args.seed)
     except ReproduceError as exc:
         raise UsageError(str(exc)) from None
@@ -441,7 +478,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="sampled: measurement noise std [rad]",
     )  # fmt: skip
     ss.add_argument("--delay-samples", type=int, default=0, help="sampled: sensor delay")
-    ss.add_argument("--seed", type=int, default=0, help="sampled: noise seed")
+    ss.add_argument("--seed", type=seed_arg, help="sampled: noise seed (default 0)")
     ss.add_argument("--json", action="store_true", help="print one JSON object")
     ss.add_argument("--plot", metavar="FILE.png", help="write the response as PNG")
     ss.set_defaults(func=_cmd_step)
@@ -453,7 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--objective", type=str.lower, choices=list(CRITERIA), default="itae")
     st.add_argument("--t-end", type=number_arg("--t-end"), default=10.0, help="horizon [s]")
     st.add_argument("--dt", type=number_arg("--dt"), default=1e-3, help="sample period [s]")
-    st.add_argument("--seed", type=int, default=0, help="random seed (ga, pso, de)")
+    st.add_argument("--seed", type=seed_arg, help="random seed (ga, pso, de; default 0)")
     st.add_argument(
         "--saturate", action="store_true", help="actuator-aware: ±12 V saturated sampled loop"
     )
@@ -467,7 +504,7 @@ def build_parser() -> argparse.ArgumentParser:
     sr = sub.add_parser("reproduce", help="recompute the papers' tables and figures: report")
     sr.add_argument("--paper", required=True, choices=["2019", "2023", "all"])
     sr.add_argument("--out", required=True, help="output directory (report.md, tables.json, PNGs)")
-    sr.add_argument("--seed", type=int, default=0, help="seed of every GA/PSO run")
+    sr.add_argument("--seed", type=seed_arg, default=0, help="seed of every GA/PSO run")
     sr.add_argument("--json", action="store_true", help="print tables.json content")
     sr.set_defaults(func=_cmd_reproduce)
 
@@ -484,11 +521,48 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+# Commands that run for minutes to days (a control loop, a server): a warning is shown when
+# it happens, not held back to the end.
+_LIVE_COMMANDS = frozenset({"run", "virtual-device", "relay", "serve", "excite"})
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+    """Entry point; returns the exit status.
+
+    Warnings raised while a command runs are shown when it ends, and only if it did not end
+    in a one-line usage error: bad input gets that line alone (a numpy RuntimeWarning about
+    an overflow caused by the bad value would only bury it).
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+    except UsageError as exc:
+        _say_error(str(exc))
+        return EXIT_USAGE
+    if args.command in _LIVE_COMMANDS:
+        return _run(args)
+    with warnings.catch_warnings(record=True) as caught:
+        status = _run(args)
+    if status != EXIT_USAGE:
+        for w in caught:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
+    return status
+
+
+MAX_ERROR_CHARS = 280
+"""An error line is read at a glance: longer messages are cut (the start names the input)."""
+
+
+def _say_error(message: str) -> None:
+    """``imrac: error: message`` as one line of at most ~300 characters."""
+    text = " ".join(message.split()) or "bad input"
+    if len(text) > MAX_ERROR_CHARS:
+        text = text[: MAX_ERROR_CHARS - 3] + "..."
+    print(f"imrac: error: {text}", file=sys.stderr)
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
         return int(args.func(args))
     except (
         UsageError,
@@ -508,11 +582,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         TrajectoryError,
         AdaptiveError,
     ) as exc:
-        print(f"imrac: error: {exc}", file=sys.stderr)
+        _say_error(str(exc))
         return EXIT_USAGE
     except (np.linalg.LinAlgError, OverflowError, FloatingPointError, MemoryError) as exc:
         # Finite but absurd numbers (e.g. a coefficient of 1e300) reach the linear algebra.
-        print(f"imrac: error: cannot simulate these values: {exc}", file=sys.stderr)
+        _say_error(f"cannot simulate these values: {exc}")
         return EXIT_USAGE
     except BrokenPipeError:  # pragma: no cover - e.g. `imrac plants | head`
         return 0

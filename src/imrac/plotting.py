@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from ._outputs import atomic_output
 
 if TYPE_CHECKING:  # pragma: no cover
     from .experiments import DesignResult, GaitResult
@@ -149,20 +150,14 @@ def design_figure(result: DesignResult, walk: GaitResult) -> Any:
 
 
 def save_figure(fig: Any, path: str | os.PathLike[str]) -> Path:
-    """Write ``fig`` as PNG atomically (temp file + rename: never a half-written file)."""
+    """Write ``fig`` as PNG atomically (:func:`imrac._outputs.atomic_output`: never a
+    half-written file); the figure is closed either way."""
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=target.parent, prefix=".tmp-")
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a figure is an ordinary file
     try:
-        fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, target)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_output(target) as tmp:
+            fig.savefig(tmp, format="png", dpi=110)
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         _pyplot().close(fig)
     return target
 

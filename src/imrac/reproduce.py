@@ -28,7 +28,6 @@ import json
 import math
 import os
 import platform
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -40,6 +39,8 @@ import scipy
 from numpy.typing import NDArray
 
 from . import __version__
+from ._outputs import OutputError, atomic_write_text
+from ._outputs import check_output_dir as _check_output_dir
 from .control import PD, PID, make_controller
 from .experiments import GaitExperiment, GaitResult, run_gait_experiment
 from .experiments._gait import DEFAULT_RATES, Truth
@@ -2574,38 +2575,23 @@ def _findings_walking(exps: Mapping[str, _Experiment]) -> list[str]:
 def check_output_dir(out: Path) -> None:
     """Refuse an output directory that cannot be used, before any work.
 
+    The folder (or its nearest existing ancestor) gets a probe file created and removed
+    (:func:`imrac._outputs.check_output_dir`): ``os.access`` says yes to ``/proc`` for root.
+
     Raises
     ------
     ReproduceError
         If ``out`` exists and is not a directory, or cannot be created or written.
     """
-    if out.exists() and not out.is_dir():
-        raise ReproduceError(f"--out {out} exists and is not a directory")
-    probe = out
-    while not probe.exists():
-        parent = probe.parent
-        if parent == probe:  # pragma: no cover - a root that does not exist
-            break
-        probe = parent
-    if probe.exists() and not probe.is_dir():
-        raise ReproduceError(f"--out: {probe} is not a directory")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise ReproduceError(f"--out: {probe} is not writable")
+    try:
+        _check_output_dir(out, "--out")
+    except OutputError as exc:
+        raise ReproduceError(str(exc)) from None
 
 
 def _write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same directory + rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    atomic_write_text(path, text)
 
 
 def _preamble(paper: str, seed: int, settings: Sequence[str], wall: float) -> str:

@@ -3,6 +3,7 @@
 from ._factory import CONTROLLER_GAINS, make_controller, parse_gains
 from ._joints import PerJoint
 from ._pid import (
+    MAX_GAIN,
     PD,
     PID,
     ControllerError,
@@ -14,6 +15,7 @@ from ._pid import (
 
 __all__ = [
     "CONTROLLER_GAINS",
+    "MAX_GAIN",
     "PD",
     "PID",
     "ControllerError",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import reprlib
 from collections.abc import Mapping
 
 import numpy as np
@@ -37,19 +38,23 @@ def parse_gains(text: str) -> dict[str, float]:
     out: dict[str, float] = {}
     for item in filter(None, (p.strip() for p in text.split(","))):
         if "=" not in item:
-            raise ControllerError(f"gain {item!r} is not of the form NAME=VALUE")
+            raise ControllerError(f"gain {reprlib.repr(item)} is not of the form NAME=VALUE")
         key, _, raw = item.partition("=")
         canon = _ALIASES.get(key.strip().lower())
         if canon is None:
             raise ControllerError(
-                f"unknown gain name {key.strip()!r}; known: K, Lambda (pd), Kp, Ki, Kd (pid)"
+                f"unknown gain name {reprlib.repr(key.strip())}; "
+                "known: K, Lambda (pd), Kp, Ki, Kd (pid)"
             )
         try:
             value = float(raw)
         except ValueError:
-            raise ControllerError(f"gain {canon} value {raw.strip()!r} is not a number") from None
+            raise ControllerError(
+                f"gain {canon} value {reprlib.repr(raw.strip())} is not a number"
+            ) from None
         if not np.isfinite(value):
-            raise ControllerError(f"gain {canon} must be finite, got {raw.strip()}")
+            # reprlib: a 400-digit number that overflows to inf is shown abbreviated.
+            raise ControllerError(f"gain {canon} must be finite, got {reprlib.repr(raw.strip())}")
         if canon in out:
             raise ControllerError(f"gain {canon} given twice")
         out[canon] = value

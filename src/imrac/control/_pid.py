@@ -20,6 +20,7 @@ from ._kernels import PID_CODE, pid_core, pid_core_batch
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "MAX_GAIN",
     "PD",
     "PID",
     "ControllerError",
@@ -32,6 +33,12 @@ __all__ = [
 
 class ControllerError(ValueError):
     """Controller settings that cannot be used (unknown gain name, NaN gain, bad period)."""
+
+
+MAX_GAIN = 1e9
+"""Largest accepted gain magnitude (any PD/PID gain).  Tuned joint gains are below 100; a
+gain of 1e9 on a 12 V motor is already a relay, and beyond it the closed-loop polynomial
+(gain x plant coefficient products) leaves the floating-point range."""
 
 
 class PIDState(NamedTuple):
@@ -165,6 +172,11 @@ def _gain_array(name: str, value: ArrayLike) -> FloatArray:
         raise ControllerError(f"gain {name} must be a scalar or a 1-D batch")
     if not np.all(np.isfinite(arr)):
         raise ControllerError(f"gain {name} must be finite")
+    big = np.abs(arr) > MAX_GAIN
+    if np.any(big):
+        raise ControllerError(
+            f"gain {name} = {float(arr[np.argmax(big)]):g} is beyond ±{MAX_GAIN:g}"
+        )
     return arr
 
 

@@ -3,6 +3,7 @@
 from ._batch import PlantBatch, as_plant_batch
 from ._chain import ActuatorChain, SensorChain, SensorState, pwm_to_voltage, voltage_to_pwm
 from ._joint import (
+    COEFFICIENT_RANGE,
     PRESET_SOURCES,
     PRESETS,
     JointModel,
@@ -35,6 +36,7 @@ from ._physical import (
 )
 
 __all__ = [
+    "COEFFICIENT_RANGE",
     "PHYSICAL_PARAMETERS",
     "PRESETS",
     "PRESET_SOURCES",

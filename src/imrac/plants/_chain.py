@@ -68,6 +68,12 @@ def pwm_to_voltage(
     return np.where(np.asarray(direction) != 0, -d, d)
 
 
+MAX_COUNTS_PER_REV = 2**24
+"""Finest encoder accepted (24 bits per revolution; the exoskeleton's has 13)."""
+MAX_NOISE_STD_RAD = 1.0
+"""Largest measurement-noise standard deviation accepted, rad."""
+
+
 @dataclass(frozen=True)
 class ActuatorChain:
     """Controller output -> voltage actually applied to the motor.
@@ -137,8 +143,19 @@ class SensorChain:
     def __post_init__(self) -> None:
         if self.counts_per_rev is not None and self.counts_per_rev <= 0:
             raise PlantError(f"counts_per_rev must be positive, got {self.counts_per_rev}")
+        if self.counts_per_rev is not None and self.counts_per_rev > MAX_COUNTS_PER_REV:
+            raise PlantError(
+                f"counts_per_rev must be at most {MAX_COUNTS_PER_REV:,} (a 24-bit encoder), "
+                f"got {self.counts_per_rev:.3g}"
+            )
         if not (np.isfinite(self.noise_std_rad) and self.noise_std_rad >= 0):
             raise PlantError(f"noise_std_rad must be >= 0, got {self.noise_std_rad!r}")
+        if self.noise_std_rad > MAX_NOISE_STD_RAD:
+            # A standard deviation of a radian already hides the whole range of motion.
+            raise PlantError(
+                f"noise_std_rad must be at most {MAX_NOISE_STD_RAD:g} rad, "
+                f"got {self.noise_std_rad:g}"
+            )
         if self.delay_samples < 0:
             raise PlantError(f"delay_samples must be >= 0, got {self.delay_samples}")
 

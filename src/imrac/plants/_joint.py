@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import reprlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -16,6 +17,7 @@ from ..stability._poles import poles
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "COEFFICIENT_RANGE",
     "PRESETS",
     "PRESET_SOURCES",
     "JointModel",
@@ -30,6 +32,13 @@ __all__ = [
 
 class PlantError(ValueError):
     """A plant description that cannot be used (bad coefficient, unknown preset, wrong order)."""
+
+
+COEFFICIENT_RANGE = (1e-12, 1e12)
+"""Accepted magnitude of every joint-model coefficient.  The papers' models span 1e-3 to 60;
+beyond these limits the closed-loop polynomial (coefficient x gain products, ratios of the
+leading and trailing coefficients) leaves the floating-point range, so such a value can only
+be a typing error, and it is refused here rather than as an overflow deep in a simulation."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +84,11 @@ class JointModel:
                 raise PlantError(f"plant coefficient {field} is not finite: {value!r}")
             if fval <= 0.0:
                 raise PlantError(f"plant coefficient {field} must be positive, got {fval:g}")
+            lo, hi = COEFFICIENT_RANGE
+            if not lo <= fval <= hi:
+                raise PlantError(
+                    f"plant coefficient {field} = {fval:g} is outside [{lo:g}, {hi:g}]"
+                )
             object.__setattr__(self, field, fval)
 
     # -- transfer function ---------------------------------------------------------------
@@ -220,7 +234,7 @@ def get_preset(name: str) -> JointModel:
         return PRESETS[name]
     except KeyError:
         known = ", ".join(PRESETS)
-        raise PlantError(f"unknown plant {name!r}; known presets: {known}") from None
+        raise PlantError(f"unknown plant {reprlib.repr(name)}; known presets: {known}") from None
 
 
 def preset_family(family: str) -> dict[str, JointModel]:
@@ -228,7 +242,7 @@ def preset_family(family: str) -> dict[str, JointModel]:
     out = {k.split(":", 1)[1]: v for k, v in PRESETS.items() if k.split(":", 1)[0] == family}
     if not out:
         fams = sorted({k.split(":", 1)[0] for k in PRESETS})
-        raise PlantError(f"unknown plant family {family!r}; known: {', '.join(fams)}")
+        raise PlantError(f"unknown plant family {reprlib.repr(family)}; known: {', '.join(fams)}")
     return out
 
 

@@ -75,10 +75,16 @@ class ClosedLoop:
         if cn.shape[0] != n:
             cn = np.repeat(cn, n, axis=0)
             cd = np.repeat(cd, n, axis=0)
-        self.loop_num = poly_mul(cn, self.plants.num)
-        self.loop_den = poly_mul(cd, self.plants.den)
-        self.num = self.loop_num
-        self.den = poly_add(self.loop_den, self.loop_num)
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below
+            self.loop_num = poly_mul(cn, self.plants.num)
+            self.loop_den = poly_mul(cd, self.plants.den)
+            self.num = self.loop_num
+            self.den = poly_add(self.loop_den, self.loop_num)
+        if not (np.all(np.isfinite(self.num)) and np.all(np.isfinite(self.den))):
+            # Gain x coefficient products beyond the float range (each factor finite).
+            raise SimulationError(
+                "the closed loop is out of numerical range: gains x plant coefficients overflow"
+            )
         # A PID with Ki = 0 inside a PID batch keeps the controller's 1/s: then s divides both
         # the closed-loop numerator and denominator, and the root at s = 0 is a cancelled,
         # unobservable mode, not a pole of T(s).  It is reported as NaN and ignored.

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..control._factory import CONTROLLER_GAINS, make_controller
+from ..control._pid import MAX_GAIN
 from ..plants._batch import PlantBatch, as_plant_batch
 from ..plants._chain import ActuatorChain
 from ..sim._closed_loop import CRITERIA, Criterion, criterion_cost, sample_times, step_costs
@@ -18,6 +19,9 @@ FloatArray = NDArray[np.float64]
 ControllerKind = Literal["pd", "pid"]
 
 __all__ = ["Bounds", "StepObjective", "TuningError", "default_bounds"]
+
+_SATURATED_CHUNK = 500
+"""Candidates simulated together in the saturated loop (as :func:`step_costs` chunks)."""
 
 
 class TuningError(ValueError):
@@ -50,6 +54,9 @@ class Bounds:
             )
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise TuningError("bounds must be finite")
+        if np.any(np.abs(lo) > MAX_GAIN) or np.any(np.abs(hi) > MAX_GAIN):
+            # Refused here, before a search whose first candidate the controller would refuse.
+            raise TuningError(f"bounds must lie within ±{MAX_GAIN:g} (the largest gain)")
         for n, a, b in zip(self.names, lo, hi, strict=True):
             if a > b:
                 raise TuningError(f"bounds for {n}: lower {a:g} is above upper {b:g}")
@@ -172,6 +179,12 @@ class StepObjective:
         """Objective of every row of ``x`` (n, d), one batch call."""
         g = self.gains(x)
         n = next(iter(g.values())).size
+        if self.saturate and n > _SATURATED_CHUNK:
+            # The sampled loop keeps whole records (n x samples x signals): bounded memory.
+            arr = np.atleast_2d(np.asarray(x, dtype=float))
+            return np.concatenate(
+                [self(arr[i : i + _SATURATED_CHUNK]) for i in range(0, n, _SATURATED_CHUNK)]
+            )
         self.evaluations += n
         if not self.saturate:
             ctrl = make_controller(self.kind, g, dt=self.dt)

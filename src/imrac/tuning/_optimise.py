@@ -17,7 +17,27 @@ from ._objective import Bounds, TuningError
 FloatArray = NDArray[np.float64]
 Objective = Callable[[FloatArray], FloatArray]
 
-__all__ = ["GAOptions", "OptimResult", "PSOOptions", "differential_evolution", "ga", "pso"]
+__all__ = [
+    "MAX_EVALUATIONS",
+    "MAX_ITERATIONS",
+    "MAX_POPULATION",
+    "GAOptions",
+    "OptimResult",
+    "PSOOptions",
+    "differential_evolution",
+    "ga",
+    "pso",
+]
+
+# Search sizes: the papers use 30-40 candidates and 150-400 iterations.  The caps keep a
+# typing error (--population 1e8) from running for days or exhausting memory; a real search
+# within them still has 25x the papers' budget.
+MAX_POPULATION = 10_000
+"""Largest GA population / PSO swarm / DE population (DE: popsize x genes)."""
+MAX_ITERATIONS = 100_000
+"""Largest number of GA generations / PSO or DE iterations."""
+MAX_EVALUATIONS = 1_000_000
+"""Largest planned number of objective evaluations (population x (iterations + 1))."""
 
 
 @dataclass(frozen=True)
@@ -50,12 +70,23 @@ class OptimResult:
     options: dict[str, Any] = field(default_factory=dict)
 
 
-def _check_count(name: str, value: int, minimum: int) -> int:
+def _check_count(name: str, value: int, minimum: int, maximum: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise TuningError(f"{name} must be an integer, got {value!r}")
     if value < minimum:
         raise TuningError(f"{name} must be at least {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise TuningError(f"{name} must be at most {maximum:,}, got {value:,}")
     return int(value)
+
+
+def _check_budget(population: int, iterations: int) -> None:
+    planned = population * (iterations + 1)
+    if planned > MAX_EVALUATIONS:
+        raise TuningError(
+            f"population {population:,} x {iterations:,} iterations plans {planned:,} "
+            f"evaluations; at most {MAX_EVALUATIONS:,}"
+        )
 
 
 def _evaluate(f: Objective, x: FloatArray) -> FloatArray:
@@ -102,8 +133,9 @@ class GAOptions:
     tournament: int = 3
 
     def __post_init__(self) -> None:
-        _check_count("population", self.population, 2)
-        _check_count("generations", self.generations, 1)
+        _check_count("population", self.population, 2, MAX_POPULATION)
+        _check_count("generations", self.generations, 1, MAX_ITERATIONS)
+        _check_budget(self.population, self.generations)
         _check_count("tournament", self.tournament, 1)
         for name in ("elite_fraction", "crossover_rate", "mutation_rate"):
             v = getattr(self, name)
@@ -218,8 +250,9 @@ class PSOOptions:
     max_velocity: float = 0.2
 
     def __post_init__(self) -> None:
-        _check_count("particles", self.particles, 2)
-        _check_count("iterations", self.iterations, 1)
+        _check_count("particles", self.particles, 2, MAX_POPULATION)
+        _check_count("iterations", self.iterations, 1, MAX_ITERATIONS)
+        _check_budget(self.particles, self.iterations)
         for name in ("inertia", "inertia_damping", "c1", "c2", "max_velocity"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0.0):
@@ -302,7 +335,10 @@ def differential_evolution(
     L-BFGS-B polish, when on, evaluates single points.
     """
     _check_count("popsize", popsize, 1)
-    _check_count("maxiter", maxiter, 1)
+    _check_count("maxiter", maxiter, 1, MAX_ITERATIONS)
+    # scipy's population is popsize x genes.
+    _check_count("popsize x genes", popsize * bounds.dim, 1, MAX_POPULATION)
+    _check_budget(popsize * bounds.dim, maxiter)
     t0 = time.perf_counter()
     history: list[float] = []
     count = [0]
