@@ -36,8 +36,8 @@ from ..hw.device import Device, Measurement
 from ..hw.protocol import JOINTS, NUM_MOTORS
 from ..hw.protocol import Fault as McuFault
 from ..hw.transport import LinkError
+from ..metrics import RunningPercentiles, RunningTracking
 from ..metrics._json import json_value
-from ..metrics._tracking import tracking_metrics
 from .clock import (
     Clock,
     ClockError,
@@ -208,15 +208,8 @@ def gain_names(controller: Any) -> list[str]:
     return _gain_reader(controller)[0]
 
 
-def _percentiles(x: list[float] | FloatArray) -> dict[str, float]:
-    a = np.asarray(x, dtype=float)
-    if a.size == 0:
-        return {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
-    return {
-        "p50": float(np.percentile(a, 50)),
-        "p99": float(np.percentile(a, 99)),
-        "max": float(np.max(a)),
-    }
+def _percentiles(h: RunningPercentiles) -> dict[str, float]:
+    return {"p50": h.percentile(50), "p99": h.percentile(99), "max": h.max}
 
 
 _MCU_FAULTS = (
@@ -226,21 +219,20 @@ _MCU_FAULTS = (
 )
 
 
-def _tracking(desired: FloatArray, measured: FloatArray, n: int) -> dict[str, Any]:
+def _tracking(acc: RunningTracking) -> dict[str, Any]:
     """``{hip, knee}`` pooled over both legs, plus each joint, in rad."""
-    if n == 0:
+    if acc.n == 0:
         nan = {"me": float("nan"), "ae": float("nan"), "rms": float("nan")}
         return {"hip": nan, "knee": nan, "joints": {j: nan for j in JOINTS}}
-    e = desired[:n] - measured[:n]
     out: dict[str, Any] = {}
     for name, cols in (("hip", [0, 2]), ("knee", [1, 3])):
-        tm = tracking_metrics(e[:, cols].reshape(-1))
+        tm = acc.metrics(cols)
         out[name] = {"me": float(tm.me), "ae": float(tm.ae), "rms": float(tm.rms)}
-    joints = {}
-    for i, j in enumerate(JOINTS):
-        tm = tracking_metrics(e[:, i])
-        joints[j] = {"me": float(tm.me), "ae": float(tm.ae), "rms": float(tm.rms)}
-    out["joints"] = joints
+    every = acc.metrics()
+    out["joints"] = {
+        j: {"me": float(every.me[i]), "ae": float(every.ae[i]), "rms": float(every.rms[i])}
+        for i, j in enumerate(JOINTS)
+    }
     return out
 
 
@@ -311,10 +303,10 @@ def run_realtime(
     if safety.n_joints != NUM_MOTORS:
         raise ValueError(f"the safety layer must guard {NUM_MOTORS} joints")
     n_total = ref.shape[0]
-    desired = np.full((n_total, NUM_MOTORS), np.nan)
-    measured = np.full((n_total, NUM_MOTORS), np.nan)
-    period_err: list[float] = []
-    latencies: list[float] = []
+    # Statistics in constant memory: a 30-minute session must not grow (1 µs bins to 100 ms).
+    tracking = RunningTracking(NUM_MOTORS)
+    period_err = RunningPercentiles(resolution=1.0, limit=100_000.0)
+    latencies = RunningPercentiles(resolution=1.0, limit=100_000.0)
     missed = 0
     stale = 0
     max_v = 0.0
@@ -396,7 +388,7 @@ def run_realtime(
                 clock.sleep_until(deadline)
                 start = clock.now()
                 if last_start is not None:
-                    period_err.append(abs((start - last_start) - period) * 1e6)
+                    period_err.add(abs((start - last_start) - period) * 1e6)
                 last_start = start
                 # On the device's time a period is exactly one period: computed, not
                 # differenced (t0 depends on how many start-up polls the device needed).
@@ -416,8 +408,8 @@ def run_realtime(
                     mcu_s += ((latest.status.t_us - mcu_us) % 2**32) * 1e-6
                     mcu_us = latest.status.t_us
                     for m in got:
-                        if m.rtt_s is not None:
-                            latencies.append(m.rtt_s * 1e6)
+                        if m.rtt_s is not None and m.rtt_s >= 0.0:
+                            latencies.add(m.rtt_s * 1e6)
                 else:
                     stale += 1
                 status = latest.status
@@ -450,8 +442,7 @@ def run_realtime(
                 assert cmd is not None
                 if clock.now() - t0 > (k + 1) * period:
                     missed += 1
-                desired[k] = r
-                measured[k] = q
+                tracking.update(r - q)
                 max_v = max(max_v, float(np.max(np.abs(v))))
                 sample = Sample(
                     k, t, r, q, np.asarray(u, dtype=float), v, cmd.duty, cmd.direction,
@@ -495,7 +486,7 @@ def run_realtime(
         max_abs_voltage_v=max_v,
         final_state=final,
         clock=clock_name,
-        tracking=_tracking(desired, measured, k),
+        tracking=_tracking(tracking),
         stale_periods=stale,
         rx_errors=len(device.errors),
         rate_hz=cfg.rate_hz,
