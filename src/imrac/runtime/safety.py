@@ -41,7 +41,7 @@ class SafetyError(ValueError):
 
 SAFETY_RANGES: dict[str, tuple[float, float, str]] = {
     # name: (lowest, highest, unit). Each range is what a worn exoskeleton can use; the
-    # upper ends are where a protection would no longer protect (docs/safety.md).
+    # upper ends are where a protection would no longer protect (docs/user-guide.md, §9).
     "margin_rad": (1e-3, 0.35, "rad"),  # hard limit at most 20 degrees past the range of motion
     "soft_limit_s": (1e-3, 2.0, "s"),
     "v_max": (0.1, 48.0, "V"),  # 12 V (the papers' supply) .. a 48 V driver

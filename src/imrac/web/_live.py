@@ -224,11 +224,8 @@ def _run_session(
 
     try:
         plan = build_plan(settings)
-        device = open_device(settings["device"], rate_hz=settings["rate_hz"])
-    except Exception as exc:
-        done.put(("error", f"{type(exc).__name__}: {exc}"))
-        return
-    try:
+        # The recorder before the device: a real device's watchdog and link timeout start
+        # when it is opened, so everything slow comes first.
         recorder = SessionRecorder(db, {
             "device": settings["device"], "controller": settings["controller"],
             "family": settings["family"], "rate_hz": settings["rate_hz"],
@@ -237,7 +234,12 @@ def _run_session(
             "settings": {**settings, "initial_gains": plan["initial_gains"]},
         })  # fmt: skip
     except Exception as exc:
-        device.close()
+        done.put(("error", f"{type(exc).__name__}: {exc}"))
+        return
+    try:
+        device = open_device(settings["device"], rate_hz=settings["rate_hz"])
+    except Exception as exc:
+        recorder.discard()  # nothing moved: no session to show
         done.put(("error", f"{type(exc).__name__}: {exc}"))
         return
     done.put(("started", recorder.session_id))
@@ -278,8 +280,15 @@ def _run_session(
             recorder=recorder, stop=stop, estop=estop, on_sample=on_sample, on_start=on_start,
         )  # fmt: skip
         out = rep.to_dict()
-        recorder.close(rep.final_state, out)
-        done.put(("done", {"final_state": rep.final_state, "faults": out["faults"]}))
+        summary = recorder.close(rep.final_state, out)
+        faults = out["faults"]
+        if summary.error is not None and not any(
+            f["cause"] == summary.error for f in faults
+        ):  # the record failed while closing: the clinician is told
+            faults = [*faults, {"t_s": None, "cause": summary.error}]
+        final = rep.final_state if summary.error is None else "fault"
+        done.put(("done", {"final_state": final, "faults": faults,
+                           "recording": summary.to_dict()}))  # fmt: skip
     except Exception as exc:  # the loop zeroes the motors itself; report the cause
         recorder.close("error", {"error": str(exc)})
         done.put(("error", f"{type(exc).__name__}: {exc}"))
