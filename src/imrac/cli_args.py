@@ -6,7 +6,7 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["number_arg", "record_id", "seed_arg"]
+__all__ = ["int_arg", "number_arg", "record_id", "seed_arg"]
 
 
 def number_arg(
@@ -76,6 +76,28 @@ def record_id(name: str) -> Callable[[str], int]:
             ) from None
         if not 1 <= v < 2**63:
             raise argparse.ArgumentTypeError(f"{name} must be in 1..{2**63 - 1}, got {text[:40]}")
+        return v
+
+    return conv
+
+
+def int_arg(name: str, lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse ``type`` for an integer flag ``name`` in ``[lo, hi]``.
+
+    Examples
+    --------
+    >>> int_arg("--counts-per-rev", 1, 2**24)("8192")
+    8192
+    """
+
+    def conv(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            msg = f"{name} must be an integer, got {text[:40]!r}"
+            raise argparse.ArgumentTypeError(msg) from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be in {lo}..{hi}, got {text[:40]}")
         return v
 
     return conv

@@ -20,12 +20,14 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from .cli_args import number_arg, record_id, seed_arg
+from .cli_args import int_arg, number_arg, record_id, seed_arg
 from .metrics._json import json_value
 
 __all__ = ["EXIT_FAULT", "RuntimeUsageError", "add_runtime_parsers"]
 
 EXIT_FAULT = 3
+# 2**24 counts per revolution: beyond any encoder (a 4x-decoded 65,536-line one is 2**18).
+MAX_COUNTS_PER_REV = 2**24
 
 
 class RuntimeUsageError(Exception):
@@ -285,8 +287,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .runtime.safety import SafetyLayer
     from .store import SessionRecorder, StoreError
 
-    if args.counts_per_rev <= 0:
-        raise RuntimeUsageError(f"--counts-per-rev must be positive, got {args.counts_per_rev}")
     plan = _build_run(args, finish=False)
     if args.seed is not None and plan["kind"] != "virtual":
         raise RuntimeUsageError(
@@ -577,14 +577,14 @@ def _existing_db(db: str) -> None:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
+    from ._outputs import OutputError, check_output_file
     from .store import StoreError, export_session
 
     _existing_db(args.db)
-    out = Path(args.out)
-    if out.suffix.lower() not in (".csv", ".parquet"):
-        raise RuntimeUsageError(f"--out must end in .csv or .parquet, got {out.name!r}")
-    if not out.parent.is_dir():
-        raise RuntimeUsageError(f"--out: directory {out.parent} does not exist")
+    try:
+        out = check_output_file(args.out, "--out", (".csv", ".parquet"))
+    except OutputError as exc:
+        raise RuntimeUsageError(str(exc)) from None
     try:
         n = export_session(args.db, args.session, out)
     except StoreError as exc:
@@ -614,7 +614,8 @@ def add_runtime_parsers(sub: Any) -> None:
     )
     r.add_argument("--hip-model", help="hip model instead of the family's: preset, b,a1..a4, file:")
     r.add_argument("--knee-model", help="knee model instead of the family's (as --hip-model)")
-    r.add_argument("--counts-per-rev", type=int, default=8192, help="encoder counts per rev")
+    r.add_argument("--counts-per-rev", type=int_arg("--counts-per-rev", 1, MAX_COUNTS_PER_REV),
+                   default=8192, help="encoder counts per rev")  # fmt: skip
     r.add_argument("--max-speed", type=number_arg("--max-speed", 0), default=10.0,
                    help="joint speed limit, rad/s")  # fmt: skip
     r.add_argument("--link-timeout-ms", type=number_arg("--link-timeout-ms", 0), default=50.0)
@@ -641,13 +642,17 @@ def add_runtime_parsers(sub: Any) -> None:
     v = sub.add_parser("virtual-device", help="the virtual exoskeleton behind a pseudo-terminal")
     v.add_argument("--pty", action="store_true", help="serve on a pty; prints its path first")
     v.add_argument("--family", default="amiri2023", choices=["amiri2023", "amiri2019"])
-    v.add_argument("--watchdog-ms", type=number_arg("--watchdog-ms", 0), default=50.0)
-    v.add_argument("--counts-per-rev", type=int, default=8192)
+    # The MCU's watchdog is a protection: bounded as the link timeout is (SAFETY_RANGES).
+    v.add_argument("--watchdog-ms", type=number_arg("--watchdog-ms", 1, 500, strict=False),
+                   default=50.0)  # fmt: skip
+    v.add_argument("--counts-per-rev", type=int_arg("--counts-per-rev", 1, MAX_COUNTS_PER_REV),
+                   default=8192)  # fmt: skip
     v.add_argument("--corrupt", type=number_arg("--corrupt", 0, 1, strict=False), default=0.0,
                    help="probability a STATUS frame is corrupted")  # fmt: skip
     v.add_argument("--drop", type=number_arg("--drop", 0, 1, strict=False), default=0.0,
                    help="probability a STATUS frame is lost")  # fmt: skip
-    v.add_argument("--delay-ms", type=number_arg("--delay-ms", 0, strict=False), default=0.0)
+    v.add_argument("--delay-ms", type=number_arg("--delay-ms", 0, 1000, strict=False),
+                   default=0.0)  # fmt: skip
     v.add_argument("--glitch-at", type=number_arg("--glitch-at", 0, strict=False),
                    help="s: encoder 0 jumps 500 counts")  # fmt: skip
     v.add_argument("--estop-at", type=number_arg("--estop-at", 0, strict=False),
@@ -685,7 +690,8 @@ def add_runtime_parsers(sub: Any) -> None:
     y = sub.add_parser("relay", help="Raspberry Pi bridge: Arduino serial <-> PC over TCP")
     y.add_argument("--serial", required=True, help="PORT[@BAUD] of the Arduino")
     y.add_argument("--listen", required=True, help="HOST:PORT for the PC (port 0: any)")
-    y.add_argument("--pc-timeout-ms", type=number_arg("--pc-timeout-ms", 0), default=100.0,
+    y.add_argument("--pc-timeout-ms", type=number_arg("--pc-timeout-ms", 1, 1000, strict=False),
+                   default=100.0,
                    help="PC silence that counts as a dropped link")  # fmt: skip
     y.set_defaults(func=_cmd_relay)
 
