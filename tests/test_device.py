@@ -185,7 +185,7 @@ def test_status_counts_become_angles_and_acks_give_round_trips() -> None:
     assert got[0].rtt_s == pytest.approx(0.0025, abs=1e-12)
     assert got[0].received_s == clock.t
     assert got[1].rtt_s is None  # acknowledges a frame this host never sent
-    assert dev.errors == []
+    assert list(dev.errors) == [] and dev.error_count == 0
 
 
 def test_corrupted_status_goes_to_errors_not_measurements() -> None:
@@ -366,3 +366,18 @@ def test_serial_vanished_device_raises_link_error(
             t.write(b"\x00")
     finally:
         t.close()
+
+
+def test_a_noisy_line_is_counted_whole_but_kept_bounded() -> None:
+    from imrac.hw.device import MAX_KEPT_ERRORS
+
+    spy = SpyTransport()
+    dev = Device(spy)
+    n = MAX_KEPT_ERRORS + 250
+    for i in range(n):  # every frame corrupted: a long session on a bad cable
+        bad = bytearray(encode(_status((i, 0, 0, 0), 0), i % 60000))
+        bad[10] ^= 0x21
+        spy.incoming += bytes(bad)
+        dev.receive()
+    assert dev.error_count == n
+    assert len(dev.errors) == MAX_KEPT_ERRORS

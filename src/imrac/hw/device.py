@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -49,6 +49,7 @@ if TYPE_CHECKING:
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "MAX_KEPT_ERRORS",
     "Device",
     "DeviceSpecError",
     "Measurement",
@@ -56,6 +57,10 @@ __all__ = [
     "parse_device_spec",
     "parse_host_port",
 ]
+
+
+MAX_KEPT_ERRORS = 1000
+"""How many undecodable frames a :class:`Device` keeps (it counts them all)."""
 
 
 class DeviceSpecError(ValueError):
@@ -126,8 +131,12 @@ class Device:
         self._reader = FrameReader()
         self._seq = 0
         self._sent: OrderedDict[int, float] = OrderedDict()
-        self.errors: list[ProtocolError] = []
-        """Frames from the MCU that failed to decode (bad CRC, bad COBS, ...), in order."""
+        self.errors: deque[ProtocolError] = deque(maxlen=MAX_KEPT_ERRORS)
+        """The latest frames from the MCU that failed to decode (bad CRC, bad COBS, ...), in
+        order; at most :data:`MAX_KEPT_ERRORS` (a noisy line must not grow a long session's
+        memory): :attr:`error_count` counts them all."""
+        self.error_count = 0
+        """Every frame that failed to decode since the device was opened."""
         self.last_command: Command | None = None
         self.sim_time_us: int | None = None
         """The simulated device's time from its latest TICK, µs (None: no TICK yet; a real
@@ -211,6 +220,7 @@ class Device:
         for item in self._reader.feed(data):
             if isinstance(item, ProtocolError):
                 self.errors.append(item)
+                self.error_count += 1
                 continue
             msg = item.message
             if isinstance(msg, Tick):
@@ -220,6 +230,7 @@ class Device:
                 continue
             if not isinstance(msg, Status):
                 self.errors.append(_unexpected(item))
+                self.error_count += 1
                 continue
             sent = self._sent.pop(msg.ack_seq, None)
             self._pending.append(

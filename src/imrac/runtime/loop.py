@@ -488,7 +488,7 @@ def run_realtime(
         clock=clock_name,
         tracking=_tracking(tracking),
         stale_periods=stale,
-        rx_errors=len(device.errors),
+        rx_errors=device.error_count,
         rate_hz=cfg.rate_hz,
         duration_s=k * period,
         device=device.description,
