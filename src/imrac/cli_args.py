@@ -66,19 +66,7 @@ def record_id(name: str) -> Callable[[str], int]:
     >>> record_id("--session")("3")
     3
     """
-
-    def conv(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name} must be an integer, got {text[:40]!r}"
-            ) from None
-        if not 1 <= v < 2**63:
-            raise argparse.ArgumentTypeError(f"{name} must be in 1..{2**63 - 1}, got {text[:40]}")
-        return v
-
-    return conv
+    return int_arg(name, 1, 2**63 - 1)
 
 
 def int_arg(name: str, lo: int, hi: int) -> Callable[[str], int]:
