@@ -108,8 +108,10 @@ def check_output_dir(path: str | os.PathLike[str], flag: str) -> Path:
         if probe.parent == probe:
             break
         probe = probe.parent
+    if probe == p and not p.is_dir():
+        raise OutputError(f"{flag} {shown} exists and is not a directory")
     if not probe.is_dir():
-        raise OutputError(f"{flag} {shown}: {str(probe)!r} is not a folder")
+        raise OutputError(f"{flag} {shown}: {str(probe)[:120]!r} is not a directory")
     _probe(probe, flag, shown)
     return p
 

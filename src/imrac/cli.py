@@ -78,11 +78,11 @@ def read_small_text(path_text: str, what: str, limit: int = MAX_MODEL_FILE_BYTES
     path = Path(path_text)
     try:
         if not path_text or not path.exists():
-            raise UsageError(f"{what} {shown} does not exist")
+            raise UsageError(f"cannot read {what} {shown}: no such file")
         if path.is_dir():
-            raise UsageError(f"{what} {shown} is a directory")
+            raise UsageError(f"cannot read {what} {shown}: it is a directory")
         if not path.is_file():
-            raise UsageError(f"{what} {shown} is not a regular file")
+            raise UsageError(f"cannot read {what} {shown}: not a regular file")
         with path.open("rb") as fh:
             data = fh.read(limit + 1)
     except OSError as exc:
@@ -125,7 +125,8 @@ def load_model_file(path_text: str) -> JointModel:
             values.append(float(x))
         except OverflowError:  # an integer with hundreds of digits
             raise PlantError(f"model file {shown}: coefficient out of range") from None
-    return JointModel(*values, name=f"file:{path.name}")
+    b, a1, a2, a3, a4 = values
+    return JointModel(b, a1, a2, a3, a4, name=f"file:{path.name}")
 
 
 def parse_plant(text: str) -> JointModel:
@@ -144,7 +145,8 @@ def parse_plant(text: str) -> JointModel:
                 raise PlantError(
                     f"plant coefficient {name} is not a number: {_shown(raw, 40)}"
                 ) from None
-        return JointModel(*values, name=text)
+        b, a1, a2, a3, a4 = values
+        return JointModel(b, a1, a2, a3, a4, name=text)
     return get_preset(text)  # raises with the list of presets
 
 

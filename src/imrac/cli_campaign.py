@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .cli_args import number_arg
+from ._outputs import check_output_dir
+from .cli_args import number_arg, seed_arg
 from .metrics._json import json_value
 
 __all__ = ["CampaignUsageError", "add_campaign_parser"]
@@ -21,12 +22,37 @@ class CampaignUsageError(Exception):
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from .campaign import CampaignError, CampaignSpec, run_campaign
     from .experiments import ExperimentError, parse_controllers
+    from .experiments._gait import ADAPTIVE
 
     try:
         controllers = parse_controllers(args.controllers)
     except ExperimentError as exc:
         raise CampaignUsageError(str(exc)) from None
     fail = tuple(int(x) for x in args.fail_chunk) if args.fail_chunk else ()
+    if args.resume and not args.out:
+        raise CampaignUsageError("--resume needs --out (where the finished chunks are)")
+    if args.controller_file is not None and not {"imrac", "pd"} & set(controllers):
+        raise CampaignUsageError(
+            "--controller-file is used by the imrac and pd controllers only; none is in "
+            "--controllers"
+        )
+    if args.robust and not set(ADAPTIVE) & set(controllers):
+        raise CampaignUsageError("--robust changes the adaptive controllers' MIT rule; "
+                                 "--controllers has none")  # fmt: skip
+    settings: dict[str, Any] = dict(
+        family=args.plant, n_plants=args.n_plants, perturb=args.perturb,
+        distribution=args.distribution, target=args.perturb_target, controllers=controllers,
+        duration_s=args.duration, chunk=args.chunk, seed=args.seed,
+        noise_std_rad=args.noise_std_rad, delay_samples=args.delay_samples,
+        robust=args.robust, fail_chunks=fail,
+    )  # fmt: skip
+    try:
+        CampaignSpec(**settings)  # every setting checked before the design is computed
+    except CampaignError as exc:
+        raise CampaignUsageError(str(exc)) from None
+    out = None if not args.out else check_output_dir(args.out, "--out")
+    if out is not None and not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise CampaignUsageError(f"--out: directory {str(out.parent)[:120]} does not exist")
     design = None
     if args.controller_file is not None or {"imrac", "pd"} & set(controllers):
         # Designed on the nominal models once, here; every chunk runs the same controller.
@@ -42,20 +68,9 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             raise CampaignUsageError(str(exc)) from None
         design = None if cfg.design is None else cfg.design.to_dict()
     try:
-        spec = CampaignSpec(
-            family=args.plant, n_plants=args.n_plants, perturb=args.perturb,
-            distribution=args.distribution, target=args.perturb_target, controllers=controllers,
-            duration_s=args.duration, chunk=args.chunk, seed=args.seed,
-            noise_std_rad=args.noise_std_rad, delay_samples=args.delay_samples,
-            robust=args.robust, fail_chunks=fail, design=design,
-        )  # fmt: skip
+        spec = CampaignSpec(**settings, design=design)
     except CampaignError as exc:
         raise CampaignUsageError(str(exc)) from None
-    out = Path(args.out) if args.out else None
-    if out is not None and out.exists() and not out.is_dir():
-        raise CampaignUsageError(f"--out {out} exists and is not a directory")
-    if out is not None and not out.parent.is_dir():
-        raise CampaignUsageError(f"--out: directory {out.parent} does not exist")
     try:
         result = run_campaign(
             spec, executor=args.executor, out=out, resume=args.resume,
@@ -102,7 +117,7 @@ def add_campaign_parser(sub: Any) -> None:
     c.add_argument("--duration", type=number_arg("--duration"), default=78.0, help="s of walking")
     c.add_argument("--executor", default="local", help="local | dask-local | dask://HOST:PORT")
     c.add_argument("--chunk", type=int, default=500, help="plants per chunk")
-    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--seed", type=seed_arg, default=0)
     c.add_argument("--noise-std-rad", type=number_arg("--noise-std-rad"), default=2e-4)
     c.add_argument("--delay-samples", type=int, default=1)
     c.add_argument("--robust", action="store_true", help="robust MIT rule")

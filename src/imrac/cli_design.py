@@ -14,11 +14,11 @@ import hashlib
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
-from .cli_args import number_arg
+from ._outputs import atomic_write_text, check_output_file
+from .cli_args import number_arg, seed_arg
 from .experiments import (
     ControllerSpec,
     DesignSettings,
@@ -58,12 +58,16 @@ def load_controller_file(path: str, models: dict[str, JointModel] | None = None,
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise DesignUsageError(f"--controller-file {path}: cannot read it ({exc})") from None
+    if not text.strip():
+        raise DesignUsageError(f"--controller-file {path}: the file is empty")
     try:
         spec = ControllerSpec.from_json(text)
         if models is not None:
             spec.check_models(models)
     except SpecError as exc:
         raise DesignUsageError(f"--controller-file {path}: {exc}") from None
+    except RecursionError:  # [[[[... deeper than the JSON parser's recursion limit
+        raise DesignUsageError(f"--controller-file {path}: JSON nested too deeply") from None
     if rate_hz is not None and abs(spec.rate_hz - rate_hz) > 1e-9 * rate_hz:
         raise DesignUsageError(
             f"--controller-file {path}: designed for {spec.rate_hz:g} Hz, the loop runs at "
@@ -102,7 +106,7 @@ def cached_design(models: dict[str, JointModel], settings: DesignSettings,
     spec = design_controller(models, settings, version=__version__).spec
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        _atomic_write(path, spec.to_json())
+        atomic_write_text(path, spec.to_json())
     except OSError:
         pass
     return spec
@@ -121,28 +125,6 @@ def with_design(cfg: GaitExperiment, controller_file: str | None, quiet: bool = 
     return dataclasses.replace(cfg, design=spec)
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def check_writable(path: str, flag: str) -> Path:
-    """``path`` can be created (its folder exists and is writable, it is not a folder)."""
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    if p.is_dir():
-        raise DesignUsageError(f"{flag} {path} is a directory")
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise DesignUsageError(f"{flag} {path}: folder {parent} does not exist or is not writable")
-    return p
-
-
 def add_design_parser(sub: Any) -> None:
     """Register ``imrac design``."""
     d = sub.add_parser("design", help="design IMRAC for your joint models on the loop that runs")
@@ -158,7 +140,7 @@ def add_design_parser(sub: Any) -> None:
                    help="control rate of the loop that will run, Hz")  # fmt: skip
     d.add_argument("--law", choices=["pd", "pid"], help="pd (2023 MIT rule) or pid (2019)")
     d.add_argument("--method", choices=["pso", "ga", "de"], default="pso")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--seed", type=seed_arg, default=0)
     d.add_argument(
         "--amplitude",
         type=number_arg("--amplitude", 0.05, 1.5, strict=False),
@@ -186,12 +168,10 @@ def _models(args: argparse.Namespace) -> dict[str, JointModel]:
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
-    if args.seed < 0:
-        raise DesignUsageError(f"--seed must be a non-negative integer, got {args.seed}")
     if not 0 <= args.encoder_cpr <= 2**24:
         raise DesignUsageError(f"--encoder-cpr must be in [0, 16777216], got {args.encoder_cpr}")
-    out = check_writable(args.out, "--out")
-    plot = check_writable(args.plot, "--plot") if args.plot else None
+    out = check_output_file(args.out, "--out")
+    plot = check_output_file(args.plot, "--plot", (".png",)) if args.plot else None
     models = _models(args)
     law = args.law or ("pd" if args.plant == "amiri2023" else "pid")
     try:
@@ -204,7 +184,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     from . import __version__
 
     result = design_controller(models, settings, version=__version__, progress=_say)
-    _atomic_write(out, result.spec.to_json())
+    atomic_write_text(out, result.spec.to_json())
     if plot is not None:
         from .experiments import run_gait_experiment
         from .plotting import design_figure, save_figure

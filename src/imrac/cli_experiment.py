@@ -11,11 +11,12 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from ._outputs import check_output_dir
 from .adaptive import AdaptiveError
-from .cli_args import number_arg
+from .cli_args import number_arg, seed_arg
 from .experiments import GaitExperiment, GaitResult, parse_controllers, run_gait_experiment
 from .metrics._json import json_value
-from .trajectories import TrajectoryError, load_trajectory_csv
+from .trajectories import TrajectoryError, load_trajectory_csv, read_trajectory_text
 
 __all__ = ["add_experiment_parser", "write_gait_outputs"]
 
@@ -78,7 +79,8 @@ def add_experiment_parser(sub: Any, handler: Any) -> None:
     g.add_argument("--controllers", default="mrac,imrac-zn,imrac")
     g.add_argument("--duration", type=number_arg("--duration", 0), default=78.0, help="s")
     g.add_argument("--stride", type=number_arg("--stride", 0), default=2.5, help="stride period, s")
-    g.add_argument("--amplitude", type=float, default=1.0, help="share of normal range")
+    g.add_argument("--amplitude", type=number_arg("--amplitude", 0, 1.5, strict=False),
+                   default=1.0, help="share of normal range")  # fmt: skip
     g.add_argument("--trajectory-csv", help="reference CSV (t_s, hip_deg|hip_rad, knee_...)")
     g.add_argument("--rates", help="adaptation gains, e.g. 1,1 or hip=1,1;knee=2,2")
     g.add_argument(
@@ -87,7 +89,7 @@ def add_experiment_parser(sub: Any, handler: Any) -> None:
     )  # fmt: skip
     g.add_argument("--robust", action="store_true", help="robust MIT rule (beyond the papers)")
     g.add_argument("--controller-file", help="the designed IMRAC (imrac design) for imrac/pd")
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--seed", type=seed_arg, default=0)
     g.add_argument("--json", action="store_true", help="print one JSON object")
     g.add_argument("--out", help="directory for stats.json and the figures")
     g.set_defaults(func=handler)
@@ -109,22 +111,34 @@ def joint_model_args(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+def _refuse_unused(args: argparse.Namespace, controllers: tuple[str, ...]) -> None:
+    """A flag that none of ``controllers`` would use is refused, never silently ignored."""
+    from .experiments._gait import ADAPTIVE
+
+    adaptive = set(ADAPTIVE) & set(controllers)
+    for flag, given in (("--rates", args.rates), ("--reference-model", args.reference_model),
+                        ("--robust", args.robust)):  # fmt: skip
+        if given and not adaptive:
+            raise ExperimentUsageError(
+                f"{flag} applies to the adaptive controllers ({', '.join(ADAPTIVE)}); "
+                "--controllers has none"
+            )
+    if args.controller_file is not None and not {"imrac", "pd"} & set(controllers):
+        raise ExperimentUsageError(
+            "--controller-file is used by the imrac and pd controllers only; none is in "
+            "--controllers"
+        )
+
+
 def build_config(args: argparse.Namespace) -> GaitExperiment:
     """Validated settings from the command line (raises on bad input, before any work)."""
-    if args.seed < 0:
-        raise ExperimentUsageError(f"--seed must be a non-negative integer, got {args.seed}")
     if not (math.isfinite(args.amplitude) and 0 <= args.amplitude <= 1.5):
         raise ExperimentUsageError(f"--amplitude must be in [0, 1.5], got {args.amplitude}")
     controllers = parse_controllers(args.controllers)
+    _refuse_unused(args, controllers)
     reference = None
     if args.trajectory_csv:
-        path = Path(args.trajectory_csv)
-        if not path.is_file():
-            raise ExperimentUsageError(f"--trajectory-csv {path} is not a readable file")
-        try:
-            text = path.read_text(encoding="utf-8-sig")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ExperimentUsageError(f"cannot read --trajectory-csv {path}: {exc}") from None
+        text = read_trajectory_text(args.trajectory_csv, "--trajectory-csv")
         reference = load_trajectory_csv(text, dt=1e-3, duration_s=args.duration)
     rates = _rates(args.rates) if args.rates else None
     options = None
@@ -172,12 +186,9 @@ def write_gait_outputs(result: GaitResult, out: Path) -> list[Path]:
 def run_from_args(args: argparse.Namespace) -> int:
     """The ``experiment gait`` command."""
     if args.out is not None:
-        out = Path(args.out)
-        if out.exists() and not out.is_dir():
-            raise ExperimentUsageError(f"--out {out} exists and is not a directory")
-        parent = out.parent if str(out.parent) else Path(".")
-        if not parent.is_dir() or not os.access(parent, os.W_OK):
-            raise ExperimentUsageError(f"--out: cannot create {out} (parent not a writable folder)")
+        out = check_output_dir(args.out, "--out")
+        if not (out.parent if str(out.parent) else Path(".")).is_dir():
+            raise ExperimentUsageError(f"--out: directory {str(out.parent)[:120]} does not exist")
     try:
         cfg = build_config(args)
     except (TrajectoryError, AdaptiveError) as exc:

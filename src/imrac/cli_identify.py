@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .cli_args import number_arg
+from ._outputs import atomic_write_text, check_output_file
+from .cli_args import number_arg, seed_arg
 from .cli_runtime import stop_signals
 from .metrics._json import json_value
 
@@ -32,7 +31,7 @@ class IdentifyUsageError(Exception):
 
 
 def _load_data(args: argparse.Namespace) -> Any:
-    from .identify import IdentificationData, IdentificationError, parse_identification_csv
+    from .identify import IdentificationData, IdentificationError, read_identification_csv
 
     path = Path(args.data)
     if not path.is_file():
@@ -42,7 +41,7 @@ def _load_data(args: argparse.Namespace) -> Any:
             raise IdentifyUsageError("--data is a session store: give --session N")
         from .store import StoreError, load_session
 
-        joint = args.joint
+        joint = args.joint or "left_hip"
         if joint not in JOINT_INDEX or joint in ("hip", "knee"):
             raise IdentifyUsageError(
                 "--joint must be left_hip, left_knee, right_hip or right_knee for a session"
@@ -82,15 +81,13 @@ def _load_data(args: argparse.Namespace) -> Any:
             raise IdentifyUsageError("the session lacks voltage or angle columns") from None
         arr = [np.array([np.nan if x is None else x for x in c], dtype=float) for c in (t, v, y)]
         try:
-            return IdentificationData(*arr)
+            return IdentificationData(arr[0], arr[1], arr[2])
         except IdentificationError as exc:
             raise IdentifyUsageError(f"session {args.session}, {joint}: {exc}") from None
+    if args.joint is not None:
+        raise IdentifyUsageError("--joint picks a joint of a session store; a CSV has one joint")
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise IdentifyUsageError(f"cannot read --data {path}: {exc}") from None
-    try:
-        return parse_identification_csv(text, label=path.name)
+        return read_identification_csv(path)
     except IdentificationError as exc:
         msg = str(exc)  # the parser's own line errors already start with the file name
         if not msg.startswith(path.name):
@@ -98,25 +95,22 @@ def _load_data(args: argparse.Namespace) -> Any:
         raise IdentifyUsageError(msg) from None
 
 
+def _session_id(text: str) -> int:
+    """An argparse ``type`` for ``--session``: a positive record id (SQLite's 64-bit range)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--session must be an integer, got {text[:40]!r}"
+        ) from None
+    if not 1 <= v < 2**63:
+        raise argparse.ArgumentTypeError(f"--session must be a positive id, got {text[:40]!r}")
+    return v
+
+
 def _check_out(flag: str, value: str | None, suffix: str) -> Path | None:
-    if value is None:
-        return None
-    p = Path(value)
-    if p.suffix.lower() != suffix:
-        raise IdentifyUsageError(f"{flag} must name a {suffix} file, got {p.name!r}")
-    if p.is_dir():
-        raise IdentifyUsageError(f"{flag} {p} is a directory")
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise IdentifyUsageError(f"{flag}: directory {parent} does not exist or is not writable")
-    return p
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    """``value`` checked writable by a probe file (:func:`imrac._outputs.check_output_file`)."""
+    return None if value is None else check_output_file(value, flag, (suffix,))
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
@@ -132,18 +126,18 @@ def _cmd_identify(args: argparse.Namespace) -> int:
             fix = float(args.fix_a1)
         except ValueError:
             raise IdentifyUsageError(
-                f"--fix-a1 must be a positive number or 'free', got {args.fix_a1!r}"
+                f"--fix-a1 must be a positive number or 'free', got {args.fix_a1[:40]!r}"
             ) from None
     if not (0.0 <= args.validate < 0.9):
         raise IdentifyUsageError(f"--validate must be in [0, 0.9), got {args.validate}")
-    if args.seed < 0:
-        raise IdentifyUsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.seed is not None and args.method not in ("ga", "pso", "de"):
+        raise IdentifyUsageError(f"--seed seeds ga, pso and de; --method {args.method} has none")
     try:
         structure = ModelStructure(order=args.order, fix_a1=fix)
         data = _load_data(args)
         result = identify(
             data, structure, method=args.method, validate=args.validate,
-            rng=np.random.default_rng(args.seed),
+            rng=np.random.default_rng(args.seed or 0),
         )  # fmt: skip
     except IdentificationError as exc:
         raise IdentifyUsageError(str(exc)) from None
@@ -154,7 +148,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         model["ci95"] = out["ci95"]
         model["dt_s"] = out["dt_s"]
         model["source"] = str(args.data)
-        _atomic_write(save, json.dumps(json_value(model), indent=2) + "\n")
+        atomic_write_text(save, json.dumps(json_value(model), indent=2) + "\n")
     if plot is not None:
         from .plotting import close_figure, identification_figure, save_figure
 
@@ -200,12 +194,16 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     out = _check_out("--out", args.out, ".csv")
     if out is None and args.record is None:
         raise IdentifyUsageError("give --out FILE.csv and/or --record DB for the recording")
-    if args.offset_v is not None and not math.isfinite(args.offset_v):
-        raise IdentifyUsageError(f"--offset-v must be finite, got {args.offset_v}")
     if abs(args.offset_v or 0.0) + args.amplitude_v > 12.0:
         raise IdentifyUsageError("--offset-v + --amplitude-v beyond the 12 V supply")
-    if args.seed < 0:
-        raise IdentifyUsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.bit_ms is not None and args.signal != "prbs":
+        raise IdentifyUsageError(f"--bit-ms sets the PRBS bit; --signal {args.signal} has none")
+    if args.bit_ms is not None and args.bit_ms * 1e-3 > args.duration:
+        raise IdentifyUsageError(
+            f"--bit-ms {args.bit_ms:.4g} is longer than the excitation "
+            f"(--duration {args.duration:g})"
+        )
+    bit_ms = 200.0 if args.bit_ms is None else args.bit_ms
     j = JOINT_INDEX[args.joint]
     dt = 1.0 / args.rate
     offset = args.offset_v
@@ -215,7 +213,7 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     try:
         u = excitation_signal(
             args.signal, args.amplitude_v, args.duration, dt, np.random.default_rng(args.seed),
-            offset_v=offset, bit_s=args.bit_ms * 1e-3,
+            offset_v=offset, bit_s=bit_ms * 1e-3,
         )  # fmt: skip
     except IdentificationError as exc:
         raise IdentifyUsageError(str(exc)) from None
@@ -305,7 +303,7 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         # The voltage recorded is the one applied: the safety layer may have cut it at a limit.
         # Shortest round-trip digits: the file holds exactly the session's values.
         text = "t_s,voltage_v,angle_rad\n" + "".join(f"{t:.6f},{v!r},{y!r}\n" for t, v, y in rows)
-        _atomic_write(out, text)
+        atomic_write_text(out, text)
         summary["out"] = str(out)
     if args.json:
         print(json.dumps(json_value(summary), indent=2))
@@ -326,13 +324,14 @@ def add_identify_parsers(sub: Any) -> None:
 
     p = sub.add_parser("identify", help="identify b/(a1 s^3+...+a4) from voltage and angle")
     p.add_argument("--data", required=True, help="CSV (t_s,voltage_v,angle_rad|deg) or session DB")
-    p.add_argument("--session", type=int, help="session id when --data is a session store")
-    p.add_argument("--joint", default="left_hip", help="joint of a session (left_hip, ...)")
+    p.add_argument("--session", type=_session_id, help="session id when --data is a session store")
+    p.add_argument("--joint", help="joint of a session (left_hip, ...; default left_hip)")
     p.add_argument("--order", type=int, default=3, help="model order (1..5)")
     p.add_argument("--fix-a1", default="0.001", help="leading coefficient, or 'free'")
     p.add_argument("--method", type=str.lower, choices=list(IDENTIFY_METHODS), default="oe")
-    p.add_argument("--validate", type=float, default=0.3, help="share held back (at the end)")
-    p.add_argument("--seed", type=int, default=0, help="ga/pso/de seed")
+    p.add_argument("--validate", type=number_arg("--validate"), default=0.3,
+                   help="share held back (at the end)")  # fmt: skip
+    p.add_argument("--seed", type=seed_arg, help="ga/pso/de seed (default 0)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="FILE.png")
     p.add_argument("--save", metavar="model.json", help="save the model (use as file:model.json)")
@@ -344,16 +343,19 @@ def add_identify_parsers(sub: Any) -> None:
     e.add_argument("--signal", type=str.lower, choices=list(EXCITATION_SIGNALS), default="prbs")
     e.add_argument("--amplitude-v", type=number_arg("--amplitude-v", 0), default=0.047,
                    help="V (default one 8-bit PWM step)")  # fmt: skip
-    e.add_argument("--offset-v", type=float, help="V (default 0; the knee: the amplitude)")
+    e.add_argument("--offset-v", type=number_arg("--offset-v"),
+                   help="V (default 0; the knee: the amplitude)")  # fmt: skip
     e.add_argument("--duration", type=number_arg("--duration", 0), default=30.0, help="s")
     e.add_argument("--rate", type=number_arg("--rate", 0, 10_000), default=1000.0, help="Hz")
-    e.add_argument("--bit-ms", type=number_arg("--bit-ms", 0), default=200.0, help="PRBS bit, ms")
+    e.add_argument("--bit-ms", type=number_arg("--bit-ms", 0),
+                   help="PRBS bit, ms (default 200)")  # fmt: skip
     e.add_argument("--closed-loop", action="store_true",
                    help="excite about the hold controller's output (for joints that an open-loop"
                         " excitation drives out of range)")  # fmt: skip
-    e.add_argument("--knee-hold-deg", type=float, default=20.0,
+    e.add_argument("--knee-hold-deg", type=number_arg("--knee-hold-deg", 0, 120, strict=False),
+                   default=20.0,
                    help="knee angle the hold controller keeps, deg")  # fmt: skip
-    e.add_argument("--seed", type=int, default=0, help="signal (and virtual device) seed")
+    e.add_argument("--seed", type=seed_arg, default=0, help="signal (and virtual device) seed")
     e.add_argument(
         "--clock",
         choices=["auto", "wall", "device"],

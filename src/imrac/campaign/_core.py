@@ -50,6 +50,12 @@ class CampaignError(ValueError):
     """Campaign settings that cannot be used."""
 
 
+MAX_CHUNK = 10_000
+"""Most plants simulated together (memory ~ chunk x samples): the default is 500."""
+MAX_DELAY_SAMPLES = 1_000
+"""Longest sensor delay, control periods (1 s at 1 kHz; the loop has 1)."""
+
+
 @dataclass(frozen=True)
 class CampaignSpec:
     """What a campaign simulates.
@@ -135,12 +141,19 @@ class CampaignSpec:
             raise CampaignError("duration / dt beyond 10 million periods")
         if not (math.isfinite(self.amplitude) and 0.0 <= self.amplitude <= 1.5):
             raise CampaignError(f"amplitude must be in [0, 1.5], got {self.amplitude!r}")
-        if not (isinstance(self.chunk, int) and self.chunk >= 1):
-            raise CampaignError(f"chunk must be a positive integer, got {self.chunk!r}")
+        if not (isinstance(self.chunk, int) and 1 <= self.chunk <= MAX_CHUNK):
+            raise CampaignError(f"chunk must be 1..{MAX_CHUNK:,} plants, got {self.chunk!r}")
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise CampaignError(f"seed must be a non-negative integer, got {self.seed!r}")
         if self.noise_std_rad < 0 or self.delay_samples < 0 or self.encoder_cpr < 0:
             raise CampaignError("noise, delay and encoder resolution must be >= 0")
+        if not (math.isfinite(self.noise_std_rad) and self.noise_std_rad <= 1.0):
+            raise CampaignError(f"noise_std_rad must be at most 1 rad, got {self.noise_std_rad:g}")
+        if self.delay_samples > MAX_DELAY_SAMPLES or self.encoder_cpr > 2**24:
+            raise CampaignError(
+                f"delay_samples must be at most {MAX_DELAY_SAMPLES} and encoder_cpr at most "
+                f"{2**24:,}, got {self.delay_samples} and {self.encoder_cpr}"
+            )
         if self.design is not None:
             from ..experiments import ControllerSpec, SpecError
 

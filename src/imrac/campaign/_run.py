@@ -15,7 +15,6 @@ import json
 import multiprocessing
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .._outputs import atomic_output, atomic_write_text
 from ..metrics._json import json_value
 from ._core import CampaignError, CampaignSpec, chunk_seed, run_chunk, summarise
 
@@ -70,14 +70,14 @@ def _write_table(path: Path, table: dict[str, np.ndarray]) -> None:
     import pyarrow.parquet as pq
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".parquet")
-    os.close(fd)
-    try:
+    with atomic_output(path) as tmp:
         pq.write_table(pa.table({k: np.asarray(v) for k, v in table.items()}), tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+
+def _close_dask(client: Any, cluster: Any) -> None:
+    client.close()
+    if cluster is not None:
+        cluster.close()
 
 
 def _read_table(path: Path) -> dict[str, np.ndarray]:
@@ -122,26 +122,34 @@ def _submit_local(spec: CampaignSpec, todo: list[int], workers: int | None) -> I
                 yield i, None, exc
 
 
-def _submit_dask(spec: CampaignSpec, todo: list[int], executor: str) -> Iterator[Any]:
+def _connect_dask(executor: str) -> tuple[Any, Any]:
+    """``(client, cluster)`` for a Dask executor, connected now: an unreachable scheduler is
+    refused before the output folder gets anything (a generator would connect only once the
+    manifest is written)."""
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster
     except ImportError:
         raise CampaignError(
             "the Dask executor needs dask[distributed]: pip install 'imrac[dask]'"
         ) from None
-    cluster = None
     if executor == "dask-local":
         cluster = LocalCluster(
             n_workers=min(os.cpu_count() or 1, 2), threads_per_worker=1, processes=True,
             dashboard_address=None,
         )  # fmt: skip
-        client = Client(cluster)
-    else:
-        address = "tcp://" + executor[len("dask://") :]
-        try:
-            client = Client(address, timeout=10)
-        except OSError as exc:
-            raise CampaignError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+        return Client(cluster), cluster
+    address = "tcp://" + executor[len("dask://") :]
+    shown = address if len(address) <= 80 else address[:77] + "..."
+    try:
+        return Client(address, timeout=10), None
+    except (OSError, ValueError, TypeError) as exc:
+        # OSError: nothing listens; ValueError/TypeError: an address Dask cannot parse.
+        raise CampaignError(f"cannot reach the Dask scheduler at {shown}: {exc}") from None
+
+
+def _submit_dask(spec: CampaignSpec, todo: list[int], client: Any, cluster: Any) -> Iterator[Any]:
+    from dask.distributed import as_completed
+
     try:
         futures = {client.submit(run_chunk, spec, i, pure=False): i for i in todo}
         for fut in as_completed(list(futures)):
@@ -151,9 +159,7 @@ def _submit_dask(spec: CampaignSpec, todo: list[int], executor: str) -> Iterator
             except Exception as exc:
                 yield i, None, exc
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        _close_dask(client, cluster)
 
 
 def run_campaign(
@@ -190,25 +196,35 @@ def run_campaign(
     t0 = time.monotonic()
     done: dict[int, dict[str, np.ndarray]] = {}
     skipped: list[int] = []
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        manifest = out / "manifest.json"
-        settings = spec.to_dict()
-        settings.pop("fail_chunks")
-        if manifest.exists():
-            old = json.loads(manifest.read_text())
-            if not resume:
-                raise CampaignError(
-                    f"{out} holds a campaign already: use --resume or another --out"
-                )
-            if old != settings:
-                diff = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
-                raise CampaignError(
-                    f"--resume: {out} holds a campaign with other settings ({', '.join(diff)}"
-                    " differ; a manifest from an older imrac may lack newer settings)"
-                )
-        else:
-            manifest.write_text(json.dumps(settings, indent=2) + "\n")
+    manifest = None if out is None else out / "manifest.json"
+    settings = spec.to_dict()
+    settings.pop("fail_chunks")
+    if out is not None and manifest is not None and manifest.exists():
+        if not resume:
+            raise CampaignError(f"{out} holds a campaign already: use --resume or another --out")
+        try:
+            old = json.loads(manifest.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+            raise CampaignError(f"--resume: {manifest} is not a campaign manifest") from None
+        if not isinstance(old, dict):
+            raise CampaignError(f"--resume: {manifest} is not a campaign manifest")
+        if old != settings:
+            diff = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
+            raise CampaignError(
+                f"--resume: {out} holds a campaign with other settings ({', '.join(diff)}"
+                " differ; a manifest from an older imrac may lack newer settings)"
+            )
+    # The executor is up before anything is written: a failure leaves --out as it was.
+    dask = _connect_dask(executor) if executor != "local" else None
+    if out is not None and manifest is not None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            if not manifest.exists():
+                atomic_write_text(manifest, json.dumps(settings, indent=2) + "\n")
+        except BaseException:
+            if dask is not None:
+                _close_dask(*dask)
+            raise
         if resume:
             for i in range(spec.n_chunks):
                 p = _chunk_path(out, i)
@@ -216,10 +232,12 @@ def run_campaign(
                     done[i] = _read_table(p)
                     skipped.append(i)
     todo = [i for i in range(spec.n_chunks) if i not in done]
+    if not todo and dask is not None:  # every chunk resumed: the generator never runs
+        _close_dask(*dask)
     failed: list[dict[str, Any]] = []
     source = (
-        _submit_local(spec, todo, workers) if executor == "local"
-        else _submit_dask(spec, todo, executor)
+        _submit_local(spec, todo, workers) if dask is None
+        else _submit_dask(spec, todo, *dask)
     )  # fmt: skip
     plants = sum(len(t["plant"]) for t in done.values())
     _progress(len(done), spec.n_chunks, plants, t0, progress if todo else None)
@@ -247,8 +265,8 @@ def run_campaign(
     )  # fmt: skip
     if out is not None and table:
         _write_table(out / "results.parquet", table)
-        (out / "summary.json").write_text(json.dumps(result.to_dict(), indent=2) + "\n")
-        (out / "summary.md").write_text(summary_markdown(result))
+        atomic_write_text(out / "summary.json", json.dumps(result.to_dict(), indent=2) + "\n")
+        atomic_write_text(out / "summary.md", summary_markdown(result))
     return result
 
 

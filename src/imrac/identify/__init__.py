@@ -1,6 +1,13 @@
 """System identification: joint models ``b / a(s)`` from recorded voltage and angle."""
 
-from ._data import IdentificationData, IdentificationError, parse_identification_csv
+from ._data import (
+    MAX_CSV_BYTES,
+    MAX_SAMPLES,
+    IdentificationData,
+    IdentificationError,
+    parse_identification_csv,
+    read_identification_csv,
+)
 from ._estimate import (
     IDENTIFY_METHODS,
     IdentificationResult,
@@ -14,7 +21,9 @@ from ._model import MAX_ORDER, ModelStructure
 __all__ = [
     "EXCITATION_SIGNALS",
     "IDENTIFY_METHODS",
+    "MAX_CSV_BYTES",
     "MAX_ORDER",
+    "MAX_SAMPLES",
     "IdentificationData",
     "IdentificationError",
     "IdentificationResult",
@@ -24,4 +33,5 @@ __all__ = [
     "fit_percent",
     "identify",
     "parse_identification_csv",
+    "read_identification_csv",
 ]

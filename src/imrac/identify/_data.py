@@ -5,17 +5,34 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
+import reprlib
+import stat
+from collections.abc import Iterable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["IdentificationData", "IdentificationError", "parse_identification_csv"]
+__all__ = [
+    "MAX_CSV_BYTES",
+    "MAX_SAMPLES",
+    "IdentificationData",
+    "IdentificationError",
+    "parse_identification_csv",
+    "read_identification_csv",
+]
 
 MIN_SAMPLES = 200
 """Fewest samples worth identifying a third-order model from."""
+MAX_SAMPLES = 1_000_000
+"""Most samples identified from (16 min at 1 kHz; an excitation runs 30-120 s).  The fit's
+memory and time grow with the record: a longer one is refused before it is read whole."""
+MAX_CSV_BYTES = 100_000_000
+"""Largest identification CSV read (1,000,000 rows of shortest round-trip floats are ~60 MB)."""
 
 
 class IdentificationError(ValueError):
@@ -71,6 +88,10 @@ class IdentificationData:
         if t.size < MIN_SAMPLES:
             raise IdentificationError(
                 f"record too short: {t.size} samples, at least {MIN_SAMPLES} needed"
+            )
+        if t.size > MAX_SAMPLES:
+            raise IdentificationError(
+                f"record too long: {t.size:,} samples, at most {MAX_SAMPLES:,}"
             )
         for name, a in arrays.items():
             bad = np.flatnonzero(~np.isfinite(a))
@@ -139,7 +160,7 @@ class IdentificationData:
 def _columns(header: list[str]) -> tuple[int, int | tuple[int, int], int, bool]:
     names = [h.strip().lower() for h in header]
     if "t_s" not in names:
-        raise IdentificationError(f"CSV header must name t_s, got {header}")
+        raise IdentificationError(f"CSV header must name t_s, got {reprlib.repr(header)}")
     ti = names.index("t_s")
     if "voltage_v" in names:
         ui: int | tuple[int, int] = names.index("voltage_v")
@@ -161,7 +182,8 @@ def parse_identification_csv(
     ``duty,direction`` for the voltage: ``duty`` 0–255, ``direction`` 1 = negative).
 
     Blank lines and lines starting with ``#`` are skipped.  The caller reads the file: the
-    numerics do no I/O.
+    numerics do no I/O (:func:`read_identification_csv` reads a file in bounded memory).
+    More than :data:`MAX_SAMPLES` rows are refused as soon as the row after them is met.
 
     Examples
     --------
@@ -169,32 +191,88 @@ def parse_identification_csv(
     >>> parse_identification_csv("t_s,voltage_v,angle_rad\\n" + rows).n_samples
     300
     """
-    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise IdentificationError(f"{label} is empty")
-    rows = list(csv.reader(io.StringIO("\n".join(lines))))
-    ti, ui, yi, deg = _columns(rows[0])
-    width = len(rows[0])
-    t, u, y = [], [], []
-    for n, row in enumerate(rows[1:], start=2):
-        if len(row) != width:
-            raise IdentificationError(f"{label} line {n}: {len(row)} cells, header has {width}")
-        try:
-            t.append(float(row[ti]))
-            if isinstance(ui, tuple):
-                duty, direction = float(row[ui[0]]), float(row[ui[1]])
-                if not (0 <= duty <= 255) or direction not in (0.0, 1.0):
-                    raise IdentificationError(
-                        f"{label} line {n}: duty must be 0–255 and direction 0 or 1"
-                    )
-                u.append((-1.0 if direction else 1.0) * duty / 255.0 * v_max)
-            else:
-                u.append(float(row[ui]))
-            y.append(float(row[yi]))
-        except ValueError as exc:
-            if isinstance(exc, IdentificationError):
-                raise
-            raise IdentificationError(f"{label} line {n}: not a number in {row}") from None
+    return _parse_lines(io.StringIO(text), v_max, label)
+
+
+def read_identification_csv(
+    path: str | os.PathLike[str], *, v_max: float = 12.0, label: str | None = None
+) -> IdentificationData:
+    """A record from a CSV file, streamed: at most :data:`MAX_CSV_BYTES` and
+    :data:`MAX_SAMPLES` rows are read, never the whole of a larger file.
+
+    Raises
+    ------
+    IdentificationError
+        A missing, empty, non-regular (``/dev/zero``), too large or non-UTF-8 file, and
+        whatever :func:`parse_identification_csv` refuses.
+    """
+    p = Path(path)
+    name = label or (p.name if len(p.name) <= 80 else p.name[:77] + "...")
+    try:
+        st = p.stat()
+    except OSError as exc:
+        raise IdentificationError(f"cannot read {name}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise IdentificationError(f"{name} is not a regular file")
+    if st.st_size > MAX_CSV_BYTES:
+        raise IdentificationError(
+            f"{name} is {st.st_size:,} bytes; an identification CSV is at most "
+            f"{MAX_CSV_BYTES:,} bytes ({MAX_SAMPLES:,} samples)"
+        )
+    try:
+        with open(p, encoding="utf-8-sig", newline="") as fh:
+            return _parse_lines(fh, v_max, name)
+    except UnicodeDecodeError:
+        raise IdentificationError(f"{name} is not UTF-8 text") from None
+    except OSError as exc:
+        raise IdentificationError(f"cannot read {name}: {exc.strerror or exc}") from None
+
+
+def _parse_lines(source: Iterable[str], v_max: float, label: str) -> IdentificationData:
+    """Parse CSV lines one at a time (bounded memory: the floats kept, not the text)."""
+    lines = (ln for ln in source if ln.strip() and not ln.lstrip().startswith("#"))
+    reader = csv.reader(lines)
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise IdentificationError(f"{label} is empty") from None
+    except csv.Error as exc:
+        raise IdentificationError(f"{label}: not CSV ({exc})") from None
+    ti, ui, yi, deg = _columns(header)
+    width = len(header)
+    t: list[float] = []
+    u: list[float] = []
+    y: list[float] = []
+    n = 1
+    try:
+        for n, row in enumerate(reader, start=2):
+            if len(t) >= MAX_SAMPLES:
+                raise IdentificationError(
+                    f"{label}: more than {MAX_SAMPLES:,} samples; at most {MAX_SAMPLES:,} are "
+                    "identified from (cut the record)"
+                )
+            if len(row) != width:
+                raise IdentificationError(f"{label} line {n}: {len(row)} cells, header has {width}")
+            try:
+                t.append(float(row[ti]))
+                if isinstance(ui, tuple):
+                    duty, direction = float(row[ui[0]]), float(row[ui[1]])
+                    if not (0 <= duty <= 255) or direction not in (0.0, 1.0):
+                        raise IdentificationError(
+                            f"{label} line {n}: duty must be 0–255 and direction 0 or 1"
+                        )
+                    u.append((-1.0 if direction else 1.0) * duty / 255.0 * v_max)
+                else:
+                    u.append(float(row[ui]))
+                y.append(float(row[yi]))
+            except ValueError as exc:
+                if isinstance(exc, IdentificationError):
+                    raise
+                raise IdentificationError(
+                    f"{label} line {n}: not a number in {reprlib.repr(row)}"
+                ) from None
+    except csv.Error as exc:  # a NUL byte, a field over csv's size limit
+        raise IdentificationError(f"{label} near line {n + 1}: not CSV ({exc})") from None
     angle = np.asarray(y)
     return IdentificationData(
         np.asarray(t), np.asarray(u), np.radians(angle) if deg else angle, v_max

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._data import IdentificationError
+from ._data import MAX_SAMPLES, IdentificationError
 
 FloatArray = NDArray[np.float64]
 
@@ -57,12 +57,20 @@ def excitation_signal(
             raise IdentificationError(f"{name} must be positive, got {v!r}")
     if not math.isfinite(offset_v):
         raise IdentificationError(f"offset_v must be finite, got {offset_v!r}")
+    if duration_s / dt > MAX_SAMPLES:
+        # What identify accepts: a longer excitation could not be identified from.
+        raise IdentificationError(
+            f"duration {duration_s:.4g} s at {1 / dt:.4g} Hz is {duration_s / dt:.3g} samples; "
+            f"at most {MAX_SAMPLES:,} (what identify accepts)"
+        )
+    if not (math.isfinite(bit_s) and bit_s > 0):
+        raise IdentificationError(f"PRBS bit must be positive, got {bit_s!r} s")
     n = round(duration_s / dt)
     if n < 10:
         raise IdentificationError("duration shorter than ten periods")
     t = np.arange(n) * dt
     if kind == "prbs":
-        per = max(1, round(bit_s / dt))
+        per = max(1, min(n, round(bit_s / dt)))  # a bit beyond the record is one level
         bits = rng.integers(0, 2, size=n // per + 1) * 2.0 - 1.0
         x = np.repeat(bits, per)[:n]
     elif kind == "chirp":

@@ -16,7 +16,7 @@ Examples
 ((20000, 2), 0.001)
 """
 
-from ._csv import load_trajectory_csv
+from ._csv import MAX_CSV_BYTES, MAX_CSV_ROWS, load_trajectory_csv, read_trajectory_text
 from ._gait import (
     GAIT_DATA_SOURCE,
     MAX_AMPLITUDE,
@@ -38,6 +38,8 @@ __all__ = [
     "DEFAULT_RANGE_OF_MOTION",
     "GAIT_DATA_SOURCE",
     "MAX_AMPLITUDE",
+    "MAX_CSV_BYTES",
+    "MAX_CSV_ROWS",
     "SPEED_CLASSES",
     "NormativeGait",
     "RangeOfMotion",
@@ -47,5 +49,6 @@ __all__ = [
     "gait_reference",
     "load_trajectory_csv",
     "normative_gait",
+    "read_trajectory_text",
     "sine_reference",
 ]

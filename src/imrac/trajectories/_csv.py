@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
+import os
+import reprlib
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -23,7 +27,13 @@ from ._trajectory import (
     _positive,
 )
 
-__all__ = ["load_trajectory_csv"]
+__all__ = ["MAX_CSV_BYTES", "MAX_CSV_ROWS", "load_trajectory_csv", "read_trajectory_text"]
+
+MAX_CSV_ROWS = 1_000_000
+"""Most data rows of a trajectory CSV (1,000 s at 1 kHz, 17 min; a gait cycle is ~1 s and is
+repeated).  A file with more is refused at the row after them, never parsed whole."""
+MAX_CSV_BYTES = 100_000_000
+"""Largest trajectory CSV text accepted (1,000,000 rows of ~30 characters fit ~3 times)."""
 
 Interpolation = Literal["cubic", "linear"]
 
@@ -33,12 +43,51 @@ _KNOWN = ("t_s", "hip_deg", "hip_rad", "knee_deg", "knee_rad")
 
 def _read_source(source: str) -> tuple[str, str]:
     """``(text, label)``.  The numerics parse text only: reading a file is the caller's
-    (an adapter's) business, e.g. ``Path(p).read_text()`` in the CLI."""
+    (an adapter's) business, e.g. :func:`read_trajectory_text` in the CLI."""
     if not isinstance(source, str):
         raise TrajectoryError(
-            "load_trajectory_csv takes the CSV text; read the file first (Path(p).read_text())"
+            "load_trajectory_csv takes the CSV text; read the file first (read_trajectory_text)"
+        )
+    if len(source) > MAX_CSV_BYTES:
+        raise TrajectoryError(
+            f"trajectory CSV of {len(source):,} characters; at most {MAX_CSV_BYTES:,} "
+            f"({MAX_CSV_ROWS:,} rows)"
         )
     return source.lstrip("\ufeff"), "trajectory CSV"
+
+
+def read_trajectory_text(path: str | os.PathLike[str], flag: str = "--trajectory") -> str:
+    """The text of a trajectory CSV file, reading at most :data:`MAX_CSV_BYTES` + 1 bytes.
+
+    Raises
+    ------
+    TrajectoryError
+        Naming ``flag``: a missing file, a folder or device (``/dev/zero`` never ends), a
+        file beyond :data:`MAX_CSV_BYTES`, an empty or a non-UTF-8 file.
+    """
+    text = os.fspath(path)
+    shown = repr(text) if len(text) <= 80 else repr(text[:77] + "...")
+    p = Path(text)
+    try:
+        if not text or not p.exists():
+            raise TrajectoryError(f"{flag} {shown} is not a readable file (no such file)")
+        if not p.is_file():
+            raise TrajectoryError(f"{flag} {shown} is not a readable file (not a regular file)")
+        with p.open("rb") as fh:
+            data = fh.read(MAX_CSV_BYTES + 1)
+    except OSError as exc:
+        raise TrajectoryError(f"cannot read {flag} {shown}: {exc.strerror or exc}") from None
+    if len(data) > MAX_CSV_BYTES:
+        raise TrajectoryError(
+            f"{flag} {shown} is larger than {MAX_CSV_BYTES:,} bytes; a trajectory CSV has at "
+            f"most {MAX_CSV_ROWS:,} rows"
+        )
+    if not data.strip():
+        raise TrajectoryError(f"{flag} {shown} is empty")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise TrajectoryError(f"{flag} {shown} is not UTF-8 text") from None
 
 
 def _check_header(cells: list[str], label: str) -> tuple[bool, bool]:
@@ -47,7 +96,7 @@ def _check_header(cells: list[str], label: str) -> tuple[bool, bool]:
     unknown = [c for c in names if c not in _KNOWN]
     problem = ""
     if unknown:
-        problem = f"unknown column(s) {', '.join(repr(c) for c in unknown)}"
+        problem = f"unknown column(s) {', '.join(reprlib.repr(c) for c in unknown[:3])}"
     elif len(names) != 3:
         problem = f"{len(names)} columns"
     elif names[0] != "t_s" or not names[1].startswith("hip") or not names[2].startswith("knee"):
@@ -68,26 +117,41 @@ def _check_header(cells: list[str], label: str) -> tuple[bool, bool]:
     if missing:
         problem += f"; missing {', '.join(missing)}"
     raise TrajectoryError(
-        f"{label}: header must name the columns {_EXPECTED}; got {', '.join(cells)!r} ({problem})"
+        f"{label}: header must name the columns {_EXPECTED}; got "
+        f"{reprlib.repr(', '.join(cells))} ({problem})"
     )
+
+
+def _cells(line: str, i: int, label: str) -> list[str]:
+    try:
+        return next(csv.reader([line.rstrip("\r\n")]))
+    except (csv.Error, StopIteration):  # a NUL byte, a field over csv's size limit
+        raise TrajectoryError(f"{label}, line {i}: not a CSV row") from None
 
 
 def _parse(text: str, label: str) -> tuple[FloatArray, FloatArray, list[int], tuple[str, ...]]:
     """``(time, angles (N, 2) in file units, line numbers, column names)``."""
-    lines = [
+    # Lazily, line by line: a file beyond MAX_CSV_ROWS is refused at the row after them,
+    # without a list of every line first.
+    lines = (
         (i, line)
-        for i, line in enumerate(text.splitlines(), start=1)
+        for i, line in enumerate(io.StringIO(text), start=1)
         if line.strip() and not line.lstrip().startswith("#")
-    ]
-    if not lines:
+    )
+    first = next(lines, None)
+    if first is None:
         raise TrajectoryError(f"{label} is empty; expected a header row {_EXPECTED}")
-    header = next(csv.reader([lines[0][1]]))
+    header = _cells(first[1], first[0], label)
     hip_deg, knee_deg = _check_header(header, label)
     names = ("t_s", "hip_deg" if hip_deg else "hip_rad", "knee_deg" if knee_deg else "knee_rad")
     values: list[list[float]] = []
     line_numbers: list[int] = []
-    for i, line in lines[1:]:
-        cells = next(csv.reader([line]))
+    for i, line in lines:
+        if len(values) >= MAX_CSV_ROWS:
+            raise TrajectoryError(
+                f"{label}: more than {MAX_CSV_ROWS:,} rows (line {i}); at most {MAX_CSV_ROWS:,}"
+            )
+        cells = _cells(line, i, label)
         if len(cells) != 3:
             raise TrajectoryError(
                 f"{label}, line {i}: {len(cells)} values, expected 3 ({_EXPECTED})"
@@ -98,7 +162,7 @@ def _parse(text: str, label: str) -> tuple[FloatArray, FloatArray, list[int], tu
                 row.append(float(cell))
             except ValueError:
                 raise TrajectoryError(
-                    f"{label}, line {i}: {name} value {cell.strip()!r} is not a number"
+                    f"{label}, line {i}: {name} value {reprlib.repr(cell.strip())} is not a number"
                 ) from None
         t = row[0]
         if not math.isfinite(t):
