@@ -9,14 +9,19 @@ in-process virtual exoskeleton on its simulated time, as fast as the CPU goes) r
 subprocess, once as it is and once with ``--record DB``.  Every 0.25 s of wall time the
 benchmark reads the child's ``VmRSS`` from ``/proc/PID/status``, and that of the child's own
 children (``/proc/PID/task/*/children``): with ``--record`` the spawned session writer
-(``multiprocessing`` spawn) and its resource tracker.  Reported per process:
+(``multiprocessing`` spawn) and its resource tracker; and, beside it, the anonymous memory
+(``RssAnon + VmSwap``: the heap, Python's arenas, array buffers), where a leak shows.
+``VmRSS`` also counts file-backed pages (the interpreter, numpy's and numba's libraries) that
+the kernel drops and reloads under memory pressure: on a busy machine it can shrink by tens of
+MB during a run, hiding any growth.  Reported per process:
 
 * start: the first sample after the run printed its ``imrac run: ...`` line (everything is
   imported and the plan designed; the control loop starts within a few milliseconds);
 * end: the last sample before 98 % of the run (the loop's end, before the report is built);
   max: the largest sample after start;
-* growth: a least-squares slope of RSS against simulated time over the middle 80 % of the
-  run, in kB per simulated second, bytes per control period, and MB per 30 minutes.  The
+* growth: a least-squares slope of the anonymous memory against simulated time over the
+  middle 80 % of the run, in kB per simulated second, bytes per control period, and MB per
+  30 minutes.  The
   run's progress is its CPU time (``/proc/PID/stat``) from the ``imrac run:`` line to the
   last sample, mapped linearly onto ``0..D`` simulated seconds: on simulated time every period
   costs the same CPU, whatever else the machine runs (wall time would stretch under load).
@@ -56,16 +61,21 @@ END = 0.98
 report is built and the process exits)."""
 
 
-def _rss_kb(pid: int) -> int | None:
-    """``VmRSS`` of ``pid`` in kB (None: the process is gone or a zombie)."""
+def _mem_kb(pid: int) -> tuple[int, int] | None:
+    """``VmRSS`` and the anonymous memory (``RssAnon`` + ``VmSwap``: heap, arenas, array
+    buffers) of ``pid`` in kB (None: the process is gone or a zombie)."""
+    got: dict[str, int] = {}
     try:
         with open(f"/proc/{pid}/status") as f:
             for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1])
+                key, _, rest = line.partition(":")
+                if key in ("VmRSS", "RssAnon", "VmSwap"):
+                    got[key] = int(rest.split()[0])
     except (FileNotFoundError, ProcessLookupError, PermissionError):
         return None
-    return None
+    if "VmRSS" not in got:
+        return None
+    return got["VmRSS"], got.get("RssAnon", got["VmRSS"]) + got.get("VmSwap", 0)
 
 
 def _cpu_s(pid: int) -> float | None:
@@ -108,31 +118,40 @@ def _label(pid: int) -> str:
     return cmd.split(" ")[0].rsplit("/", 1)[-1] or f"pid {pid}"
 
 
+def _slope(xy: list[tuple[float, float]]) -> float:
+    """Least-squares slope of ``y`` on ``x`` (nan for fewer than 3 points)."""
+    a = np.array(xy, dtype=float).reshape(-1, 2)
+    if len(a) < 3 or np.ptp(a[:, 0]) == 0:
+        return float("nan")
+    return float(np.polyfit(a[:, 0], a[:, 1], 1)[0])
+
+
 def _summary(
-    series: list[tuple[float, int]], p_start: float, p_end: float, duration: float, rate: float
+    series: list[tuple[float, int, int]], p_start: float, p_end: float, duration: float, rate: float
 ) -> dict[str, Any]:
-    """Start, end, max and the fitted growth of one process's RSS samples ``(progress, kB)``
-    (progress: the run's CPU seconds, ``p_start`` at its ``imrac run:`` line, ``p_end`` at
-    its last sample)."""
+    """Start, end, max and the fitted growth of one process's samples ``(progress, RSS kB,
+    anonymous kB)`` (progress: the run's CPU seconds, ``p_start`` at its ``imrac run:`` line,
+    ``p_end`` at its last sample)."""
     span = max(p_end - p_start, 1e-9)
-    after = [((p - p_start) / span, kb) for p, kb in series if p >= p_start]
+    after = [((p - p_start) / span, rss, anon) for p, rss, anon in series if p >= p_start]
     if not after:
         return {}
-    fit = np.array([(f * duration, kb) for f, kb in after if FIT[0] <= f <= FIT[1]], dtype=float)
-    fit = fit.reshape(-1, 2)
-    slope = float("nan")
-    if len(fit) >= 3 and np.ptp(fit[:, 0]) > 0:
-        slope = float(np.polyfit(fit[:, 0], fit[:, 1], 1)[0])  # kB per simulated s
-    before_end = [kb for f, kb in after if f <= END] or [after[-1][1]]
+    fit = [(f * duration, rss, anon) for f, rss, anon in after if FIT[0] <= f <= FIT[1]]
+    anon_slope = _slope([(x, anon) for x, _, anon in fit])  # kB per simulated s
+    before_end = [row for row in after if row[0] <= END] or [after[-1]]
     return {
         "start_kb": after[0][1],
-        "end_kb": before_end[-1],
+        "end_kb": before_end[-1][1],
         "exit_kb": after[-1][1],
-        "max_kb": max(kb for _, kb in after),
+        "max_kb": max(rss for _, rss, _ in after),
+        "anon_start_kb": after[0][2],
+        "anon_end_kb": before_end[-1][2],
+        "anon_max_kb": max(anon for _, _, anon in after),
         "fit_points": len(fit),
-        "growth_kb_per_s": slope,
-        "growth_b_per_period": slope * 1024.0 / rate,
-        "growth_mb_per_30min": slope * 1800.0 / 1024.0,
+        "rss_growth_kb_per_s": _slope([(x, rss) for x, rss, _ in fit]),
+        "growth_kb_per_s": anon_slope,
+        "growth_b_per_period": anon_slope * 1024.0 / rate,
+        "growth_mb_per_30min": anon_slope * 1800.0 / 1024.0,
     }
 
 
@@ -144,9 +163,10 @@ def run(duration: float, record: Path | None, rate: float = 1000.0) -> dict[str,
         cmd += ["--record", str(record)]
     t_line: list[float] = []
     err_lines: list[str] = []
-    # One row per sample: (wall s, the run's CPU s, its RSS kB); the children's RSS apart.
-    main: list[tuple[float, float, int]] = []
-    kids: dict[int, tuple[str, list[tuple[float, int]]]] = {}
+    # One row per sample: (wall s, the run's CPU s, its RSS and anonymous kB); the children's
+    # apart, on the run's CPU s.
+    main: list[tuple[float, float, int, int]] = []
+    kids: dict[int, tuple[str, list[tuple[float, int, int]]]] = {}
     with tempfile.TemporaryFile("w+") as out:
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.PIPE, text=True)
@@ -163,13 +183,13 @@ def run(duration: float, record: Path | None, rate: float = 1000.0) -> dict[str,
         i = 0
         while proc.poll() is None:
             now = time.perf_counter()
-            cpu, kb = _cpu_s(proc.pid), _rss_kb(proc.pid)
-            if cpu is not None and kb is not None:
-                main.append((now, cpu, kb))
+            cpu, mem = _cpu_s(proc.pid), _mem_kb(proc.pid)
+            if cpu is not None and mem is not None:
+                main.append((now, cpu, *mem))
                 for c in _children(proc.pid):
-                    ckb = _rss_kb(c)
-                    if ckb is not None:
-                        kids.setdefault(c, (_label(c), []))[1].append((cpu, ckb))
+                    cmem = _mem_kb(c)
+                    if cmem is not None:
+                        kids.setdefault(c, (_label(c), []))[1].append((cpu, *cmem))
             i += 1
             time.sleep(max(0.0, t0 + i * INTERVAL_S - time.perf_counter()))
         t_exit = time.perf_counter()
@@ -184,7 +204,7 @@ def run(duration: float, record: Path | None, rate: float = 1000.0) -> dict[str,
         raise RuntimeError("no RSS sample after the 'imrac run:' line")
     sim = float(rep["duration_s"])
     p_start, p_end = running[0][1], running[-1][1]
-    procs = {"imrac run": _summary([(p, kb) for _, p, kb in main], p_start, p_end, sim, rate)}
+    procs = {"imrac run": _summary([row[1:] for row in main], p_start, p_end, sim, rate)}
     for label, series in kids.values():
         name = label if label not in procs else f"{label} ({len(procs)})"
         procs[name] = _summary(series, p_start, p_end, sim, rate)
@@ -225,15 +245,18 @@ def main() -> None:
         f"--rate {args.rate:g} --seed 1 --json` (simulated s); RSS sampled every "
         f"{INTERVAL_S:g} s, growth fitted over {FIT[0]:.0%}..{FIT[1]:.0%} of the run\n"
     )
-    print("| case | process | wall s | sim/wall | RSS start MB | RSS end MB | RSS max MB "
-          "| growth kB/sim s | B/period | MB per 30 min |")  # fmt: skip
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print(
+        "| case | process | wall s | sim/wall | RSS start MB | RSS end MB | RSS max MB "
+        "| anon start MB | anon end MB | growth kB/sim s | B/period | MB per 30 min |"
+    )
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         for name, p in r["processes"].items():
             if not p:
                 continue
             print(f"| {r['case']} | {name} | {r['wall_s']:.0f} | {r['speed']:.2f}x "
                   f"| {_mb(p['start_kb'])} | {_mb(p['end_kb'])} | {_mb(p['max_kb'])} "
+                  f"| {_mb(p['anon_start_kb'])} | {_mb(p['anon_end_kb'])} "
                   f"| {p['growth_kb_per_s']:.1f} | {p['growth_b_per_period']:.1f} "
                   f"| {p['growth_mb_per_30min']:.1f} |")  # fmt: skip
     bad = [r for r in rows if r["final_state"] != "completed"]
