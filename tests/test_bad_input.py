@@ -217,6 +217,9 @@ CASES = [
     case("excite-out-proc", "excite", "--duration", "1", "--out", "/proc/x.csv"),
     case("excite-out-missing-folder", "excite", "--duration", "1", "--out", "nodir/x.csv"),
     case("excite-out-directory", "excite", "--duration", "1", "--out", "{dircsv}"),
+    case("excite-record-proc", "excite", "--duration", "1", "--record", "/proc/x.db"),
+    case("excite-record-missing-folder", "excite", "--duration", "1", "--record", "no/x.db"),
+    case("excite-record-directory", "excite", "--duration", "1", "--record", "{dir}"),
     # -- campaign ------------------------------------------------------------------------
     case("campaign-n-plants-zero", *CAMPAIGN, "--n-plants", "0"),
     case("campaign-n-plants-wrong-type", *CAMPAIGN, "--n-plants", "1e308"),

@@ -194,6 +194,14 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     out = _check_out("--out", args.out, ".csv")
     if out is None and args.record is None:
         raise IdentifyUsageError("give --out FILE.csv and/or --record DB for the recording")
+    if args.record is not None:
+        # A SQLite file is probed like any output, before the device is opened; a database
+        # server URL is the store's to check.
+        rec_path = args.record
+        if rec_path.startswith("sqlite:///"):
+            rec_path = rec_path[len("sqlite:///") :]
+        if "://" not in rec_path:
+            check_output_file(rec_path, "--record")
     if abs(args.offset_v or 0.0) + args.amplitude_v > 12.0:
         raise IdentifyUsageError("--offset-v + --amplitude-v beyond the 12 V supply")
     if args.bit_ms is not None and args.signal != "prbs":
