@@ -350,11 +350,18 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     bounds = parse_bounds(args.bounds, names) if args.bounds else None
     ga_opts = pso_opts = None
     de_opts: dict[str, Any] = {}
-    if args.method == "ga":
-        ga_opts = GAOptions(population=args.population or 40, generations=args.iterations or 400)
-    elif args.method == "pso":
-        pso_opts = PSOOptions(particles=args.population or 30, iterations=args.iterations or 150)
-    elif args.method == "de":
+    try:  # the options check their sizes; the message names the flags that set them
+        if args.method == "ga":
+            ga_opts = GAOptions(
+                population=args.population or 40, generations=args.iterations or 400
+            )
+        elif args.method == "pso":
+            pso_opts = PSOOptions(
+                particles=args.population or 30, iterations=args.iterations or 150
+            )
+    except TuningError as exc:
+        raise UsageError(f"--population / --iterations: {exc}") from None
+    if args.method == "de":
         de_opts = {"popsize": args.population or 15, "maxiter": args.iterations or 200}
     result = tune(
         plant, args.method, controller=args.controller, criterion=args.objective,
