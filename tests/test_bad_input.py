@@ -99,6 +99,8 @@ CASES = [
     case("step-noise-negative", *STEP, "--sampled", "--noise-std-rad", "-1"),
     case("step-seed-huge", *STEP, "--sampled", "--noise-std-rad", "0.01", "--seed", BIG),
     case("step-seed-unused", *STEP, "--seed", "3"),
+    case("step-v-max-unused", *STEP, "--sampled", "--no-saturation", "--v-max", "24"),
+    case("step-pwm-bits-unused", *STEP, "--sampled", "--no-saturation", "--pwm-bits", "10"),
     case("step-plot-proc", *STEP, "--plot", "/proc/x.png"),
     case("step-plot-missing-folder", *STEP, "--plot", "nodir/x.png"),
     case("step-plot-directory", *STEP, "--plot", "{dirpng}"),

@@ -219,6 +219,9 @@ def _cmd_step(args: argparse.Namespace) -> int:
         raise UsageError(f"--delay-samples must be between 0 and {MAX_PROBED_DELAY}")
     if args.seed is not None and not (args.sampled and args.noise_std_rad > 0):
         raise UsageError("--seed seeds the measurement noise: it needs --sampled --noise-std-rad")
+    if args.no_saturation and (args.v_max != 12.0 or args.pwm_bits != 8):
+        # Without a voltage limit there is no PWM range either: both would be ignored.
+        raise UsageError("--v-max and --pwm-bits have no effect with --no-saturation")
     if args.plot is not None:
         check_output_file(args.plot, "--plot", (".png",))
     v_max = None if args.no_saturation else args.v_max
