@@ -353,3 +353,25 @@ def test_extra_start_up_polls_change_nothing() -> None:
         recorder=polled,
     )  # fmt: skip
     assert np.array_equal(_rows(plain), _rows(polled))
+
+
+def test_a_long_run_does_not_grow_its_memory() -> None:
+    # Python's count of allocated memory blocks between periods 1,000 and 7,000 of a run on
+    # simulated time: per-period bookkeeping that keeps an object per period (the loop once
+    # kept two floats a period: +2 blocks per period, 92 B) shows at once.
+    plan = _plan(duration_s=8.0)
+    blocks: dict[int, int] = {}
+
+    def probe(s: Sample) -> None:
+        if s.k in (1000, 7000):
+            blocks[s.k] = sys.getallocatedblocks()
+
+    device = open_device("virtual", seed=3)
+    try:
+        rep = run_realtime(device, plan.controller, plan.reference, SafetyLayer(4),
+                           LoopConfig(), on_sample=probe)  # fmt: skip
+    finally:
+        device.close()
+    assert rep.final_state == "completed" and rep.clock == "device"
+    per_period = (blocks[7000] - blocks[1000]) / 6000
+    assert per_period < 0.02, per_period
