@@ -72,8 +72,8 @@ MATRIX = [
     ("POST", "/api/patients/2/archive", None, (401, 403, 200)),
     ("POST", "/api/sessions", {"patient_id": 1, "duration_s": 0.5}, (401, 403, 201)),
     ("GET", "/api/sessions", None, (401, 200, 200)),
-    ("POST", "/api/sessions/live/pause", None, (401, 403, 200)),
-    ("POST", "/api/sessions/live/resume", None, (401, 403, 200)),
+    # Pause and resume depend on the live session's state and owner (a patient may pause
+    # their own, not another's): tests/test_web_sessions.py.
     ("GET", "/api/sessions/live", None, (401, 200, 200)),
     ("POST", "/api/sessions/live/stop", None, (401, 200, 200)),
     ("POST", "/api/sessions/live/estop", None, (401, 200, 200)),

@@ -5,13 +5,15 @@ The runtime writes it (:class:`SessionRecorder`); the clinician interface and
 """
 
 from ._export import export_session, list_sessions, load_session
-from ._recorder import SessionRecorder
+from ._recorder import RecordSummary, SessionRecorder, append_event
 from ._schema import SAMPLE_COLUMNS, StoreError, engine_for
 
 __all__ = [
     "SAMPLE_COLUMNS",
+    "RecordSummary",
     "SessionRecorder",
     "StoreError",
+    "append_event",
     "engine_for",
     "export_session",
     "list_sessions",

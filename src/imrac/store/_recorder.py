@@ -39,7 +39,7 @@ from ._schema import (
     sessions,
 )
 
-__all__ = ["RecordSummary", "SessionRecorder"]
+__all__ = ["RecordSummary", "SessionRecorder", "append_event"]
 
 _N_FIXED = 2 + len(SAMPLE_COLUMNS) + 2  # k, t_s, the joint columns, faults, mcu_faults
 
@@ -398,3 +398,23 @@ class SessionRecorder:
                     c.execute(sessions.delete().where(sessions.c.id == self.session_id))
             finally:
                 engine.dispose()
+
+
+def append_event(db: str, session_id: int, t_s: float | None, kind: str, cause: str) -> None:
+    """Add one event to a session already recorded (an audit note after the run: who asked
+    for its emergency stop).
+
+    Raises
+    ------
+    StoreError
+        The database cannot be written.
+    """
+    engine = engine_for(db, create=False)
+    try:
+        with engine.begin() as c:
+            c.execute(insert(events).values(session_id=session_id, t_s=t_s, kind=kind,
+                                            cause=cause))  # fmt: skip
+    except Exception as exc:
+        raise StoreError(f"cannot record in {db!r}: {_first_line(exc)}") from None
+    finally:
+        engine.dispose()

@@ -22,9 +22,11 @@ from typing import Annotated, Any
 import numpy as np
 from argon2 import PasswordHasher
 from argon2.exceptions import VerificationError
-from fastapi import Cookie, Depends, FastAPI, Header, HTTPException, Request, Response
-from fastapi.responses import FileResponse, HTMLResponse, StreamingResponse
-from pydantic import BaseModel, Field
+from fastapi import Cookie, Depends, FastAPI, Header, HTTPException, Query, Request, Response
+from fastapi import Path as PathParam
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, StreamingResponse
+from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import Engine, delete, func, select
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -47,12 +49,23 @@ def hash_password(password: str) -> str:
     return _hasher.hash(password)
 
 
-class LoginIn(BaseModel):
+class _Body(BaseModel):
+    """Every request body: NaN and Infinity are not numbers a clinic enters (a 422, never a
+    500 from arithmetic on them)."""
+
+    model_config = ConfigDict(allow_inf_nan=False)
+
+
+# A record number as the store's INTEGER key holds it: a larger one is a 422, not an overflow.
+Id = Annotated[int, PathParam(ge=1, le=2**63 - 1)]
+
+
+class LoginIn(_Body):
     username: str = Field(min_length=1, max_length=100)
     password: str = Field(min_length=1, max_length=200)
 
 
-class PatientIn(BaseModel):
+class PatientIn(_Body):
     name: str = Field(min_length=1, max_length=200)
     body_mass_kg: float = Field(gt=10, lt=300)
     thigh_length_m: float = Field(gt=0.2, lt=0.8)
@@ -64,7 +77,7 @@ class PatientIn(BaseModel):
     notes: str = Field(default="", max_length=5000)
 
 
-class TuneIn(BaseModel):
+class TuneIn(_Body):
     plant: str = Field(default="amiri2023:hip", max_length=100)
     method: str = Field(default="pso", pattern="^(zn|relay|ga|pso|de)$")
     controller: str = Field(default="pd", pattern="^(pd|pid)$")
@@ -72,7 +85,7 @@ class TuneIn(BaseModel):
     seed: int = Field(default=0, ge=0)
 
 
-class CampaignIn(BaseModel):
+class CampaignIn(_Body):
     family: str = Field(default="amiri2023", pattern="^amiri20(19|23)$")
     n_plants: int = Field(default=100, ge=1, le=2000)
     perturb: float = Field(default=0.2, ge=0.0, lt=1.0)
@@ -81,7 +94,7 @@ class CampaignIn(BaseModel):
     seed: int = Field(default=0, ge=0)
 
 
-class DesignIn(BaseModel):
+class DesignIn(_Body):
     family: str = Field(default="amiri2023", pattern="^amiri20(19|23)$")
     amplitude_pct: float = Field(default=50.0, ge=5.0, le=100.0)
     stride_s: float = Field(default=2.5, ge=1.0, le=6.0)
@@ -90,7 +103,7 @@ class DesignIn(BaseModel):
     name: str = Field(default="", max_length=200)
 
 
-class DesignUpload(BaseModel):
+class DesignUpload(_Body):
     controller: dict[str, Any]
     name: str = Field(default="", max_length=200)
 
@@ -124,8 +137,8 @@ def design_summary(d: Design) -> dict[str, Any]:
     }  # fmt: skip
 
 
-class SessionIn(BaseModel):
-    patient_id: int
+class SessionIn(_Body):
+    patient_id: int = Field(ge=1, le=2**63 - 1)
     controller: str = Field(
         default="imrac-zn", pattern="^(imrac|imrac-zn|imrac-paper|mrac|pd|pid)$"
     )
@@ -152,6 +165,15 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
 
     app = FastAPI(title="imrac", version="0.1.0", lifespan=lifespan,
                   description="Clinician and patient interface of imrac")  # fmt: skip
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid_request(_request: Request, exc: RequestValidationError) -> JSONResponse:
+        # FastAPI's own answer echoes the input back, and a NaN or Infinity in it cannot be
+        # written as JSON (a 500): say what is wrong and where, without the value.
+        errors = [{"loc": [str(x) for x in e.get("loc", ())], "msg": str(e.get("msg", "")),
+                   "type": str(e.get("type", ""))} for e in exc.errors()]  # fmt: skip
+        return JSONResponse(status_code=422, content={"detail": errors})
+
     live: dict[str, LiveSession | None] = {"current": None}
     jobs: dict[int, dict[str, Any]] = {}
     lock = threading.Lock()
@@ -283,11 +305,11 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
         return p.to_dict()
 
     @app.get("/api/patients/{patient_id}")
-    def get_patient(patient_id: int, auth: Auth, s: DB) -> dict[str, Any]:
+    def get_patient(patient_id: Id, auth: Auth, s: DB) -> dict[str, Any]:
         return visible_patient(s, auth[0], patient_id).to_dict()
 
     @app.put("/api/patients/{patient_id}")
-    def edit_patient(patient_id: int, body: PatientIn, user: Mutating, s: DB) -> dict[str, Any]:
+    def edit_patient(patient_id: Id, body: PatientIn, user: Mutating, s: DB) -> dict[str, Any]:
         physio(user)
         _check_rom(body)
         p = visible_patient(s, user, patient_id)
@@ -297,7 +319,7 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
         return p.to_dict()
 
     @app.post("/api/patients/{patient_id}/archive")
-    def archive_patient(patient_id: int, user: Mutating, s: DB) -> dict[str, Any]:
+    def archive_patient(patient_id: Id, user: Mutating, s: DB) -> dict[str, Any]:
         physio(user)
         p = visible_patient(s, user, patient_id)
         p.archived = True
@@ -307,13 +329,13 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
     # ---------------------------------------------------------------- designs
 
     @app.get("/api/patients/{patient_id}/designs")
-    def designs(patient_id: int, auth: Auth, s: DB) -> list[dict[str, Any]]:
+    def designs(patient_id: Id, auth: Auth, s: DB) -> list[dict[str, Any]]:
         visible_patient(s, auth[0], patient_id)
         q = select(Design).where(Design.patient_id == patient_id).order_by(Design.id)
         return [design_summary(d) for d in s.scalars(q)]
 
     @app.get("/api/designs/{design_id}/file")
-    def design_file(design_id: int, auth: Auth, s: DB) -> Response:
+    def design_file(design_id: Id, auth: Auth, s: DB) -> Response:
         d = s.get(Design, design_id)
         if d is None:
             raise HTTPException(404, f"no design {design_id}")
@@ -329,7 +351,7 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
         return design_summary(d)
 
     @app.post("/api/patients/{patient_id}/designs/upload", status_code=201)
-    def upload_design(patient_id: int, body: DesignUpload, user: Mutating, s: DB
+    def upload_design(patient_id: Id, body: DesignUpload, user: Mutating, s: DB
                       ) -> dict[str, Any]:  # fmt: skip
         physio(user)
         visible_patient(s, user, patient_id)
@@ -342,7 +364,7 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
         return store_design(s, patient_id, spec, body.name)
 
     @app.post("/api/patients/{patient_id}/designs", status_code=202)
-    def start_design(patient_id: int, body: DesignIn, user: Mutating, s: DB) -> dict[str, Any]:
+    def start_design(patient_id: Id, body: DesignIn, user: Mutating, s: DB) -> dict[str, Any]:
         """Design IMRAC for this patient's session settings (a background job)."""
         physio(user)
         visible_patient(s, user, patient_id)
@@ -390,13 +412,24 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
             import json
 
             design = json.loads(d.spec)
+        settings = _session_settings(body, p, rate_hz, design)  # refused before anything
         with lock:
             cur = live["current"]
             if cur is not None and cur.running:
-                raise HTTPException(409, "a session is already running: stop it first")
-            ls = _start(body, p, db, rate_hz, design)
+                what = "starting" if cur.session_id < 0 else f"session {cur.session_id}"
+                raise HTTPException(
+                    409, f"a session is {cur.state} ({what}, patient {cur.patient_id}): "
+                    "stop it first",
+                )  # fmt: skip
+            # Current from now on, while it starts: a stop or e-stop reaches this session,
+            # never the previous one, and a second start is refused.
+            ls = LiveSession(p.id)
             live["current"] = ls
-        return {"session_id": ls.session_id, "status": "running",
+        try:
+            ls.start(settings, db)
+        except RuntimeError as exc:
+            raise HTTPException(422, f"the session could not start: {exc}") from None
+        return {"session_id": ls.session_id, "status": ls.state,
                 "startup_s": ls.startup_s, "standby": ls.standby}  # fmt: skip
 
     def _live_or_404() -> LiveSession:
@@ -405,36 +438,47 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
             raise HTTPException(404, "no session has run")
         return cur
 
+    def _controls(user: User) -> LiveSession:
+        """The live session, if ``user`` may control it: a physiotherapist any, a patient
+        only their own."""
+        cur = _live_or_404()
+        if user.role == "patient" and user.patient_id != cur.patient_id:
+            raise HTTPException(403, "not your session")
+        return cur
+
     @app.post("/api/sessions/live/estop")
     def emergency_stop(user: Mutating) -> dict[str, Any]:
-        # Every logged-in person may stop the motors; only physiotherapists may start them.
-        cur = _live_or_404()
-        cur.emergency_stop()
+        # Physiotherapists may stop any session and patients their own, in every state
+        # (a session still starting included); only physiotherapists may start one.
+        cur = _controls(user)
+        cur.emergency_stop(by=f"{user.role} {user.username!r}")
         at = (
             None if cur.loop_t0_monotonic is None or cur.estop_requested_t is None
             else cur.estop_requested_t - cur.loop_t0_monotonic
         )  # fmt: skip
-        return {"session_id": cur.session_id, "status": "emergency stop", "requested_at_s": at}
+        return {"session_id": cur.session_id, "status": "emergency stop", "state": cur.state,
+                "requested_at_s": at, "by": cur.estop_by}  # fmt: skip
 
     @app.post("/api/sessions/live/stop")
     def stop_session(user: Mutating) -> dict[str, Any]:
-        cur = _live_or_404()
+        cur = _controls(user)
         cur.stop()
-        return {"session_id": cur.session_id, "status": "stopping"}
+        return {"session_id": cur.session_id, "status": "stopping", "state": cur.state}
+
+    def _pause(user: User, on: bool) -> dict[str, Any]:
+        cur = _controls(user)
+        if cur.state not in ("running", "paused"):
+            raise HTTPException(409, f"the session is {cur.state}")
+        (cur.paused.set if on else cur.paused.clear)()
+        return {"session_id": cur.session_id, "status": cur.state, "state": cur.state}
 
     @app.post("/api/sessions/live/pause")
     def pause_session(user: Mutating) -> dict[str, Any]:
-        physio(user)
-        cur = _live_or_404()
-        cur.paused.set()
-        return {"session_id": cur.session_id, "status": "paused"}
+        return _pause(user, True)
 
     @app.post("/api/sessions/live/resume")
     def resume_session(user: Mutating) -> dict[str, Any]:
-        physio(user)
-        cur = _live_or_404()
-        cur.paused.clear()
-        return {"session_id": cur.session_id, "status": "running"}
+        return _pause(user, False)
 
     @app.get("/api/sessions/live")
     def live_state(auth: Auth, since: int = 0) -> dict[str, Any]:
@@ -444,9 +488,9 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
             raise HTTPException(403, "not your session")
         rep = cur.report or {}
         return {
-            "session_id": cur.session_id, "running": cur.running,
-            "final_state": rep.get("final_state"), "faults": rep.get("faults", []),
-            "error": cur.error, "samples": cur.since(since),
+            "session_id": cur.session_id, "running": cur.running, "state": cur.state,
+            "outcome": cur.outcome, "final_state": rep.get("final_state"),
+            "faults": rep.get("faults", []), "error": cur.error, "samples": cur.since(since),
         }  # fmt: skip
 
     @app.get("/api/sessions/live/stream", include_in_schema=False)
@@ -537,14 +581,16 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
         return {"job_id": job_id, "status": "running"}
 
     @app.get("/api/jobs/{job_id}")
-    def job_state(job_id: int, auth: Auth) -> dict[str, Any]:
+    def job_state(job_id: Id, auth: Auth) -> dict[str, Any]:
         physio(auth[0])
         if job_id not in jobs:
             raise HTTPException(404, f"no job {job_id}")
         return dict(jobs[job_id])
 
     @app.get("/api/sessions")
-    def sessions(auth: Auth, patient_id: int | None = None) -> list[dict[str, Any]]:
+    def sessions(
+        auth: Auth, patient_id: Annotated[int | None, Query(ge=1, le=2**63 - 1)] = None
+    ) -> list[dict[str, Any]]:
         user = auth[0]
         if user.role == "patient":
             patient_id = user.patient_id
@@ -572,14 +618,14 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
         return data
 
     @app.get("/api/sessions/{session_id}/samples")
-    def session_samples(session_id: int, auth: Auth, every: int = 20) -> dict[str, Any]:
+    def session_samples(session_id: Id, auth: Auth, every: int = 20) -> dict[str, Any]:
         data = _own_session(auth[0], session_id)
         step = max(1, int(every))
         rows = data["rows"][::step]
         return {"columns": data["columns"], "rows": rows, "events": data["events"]}
 
     @app.get("/api/sessions/{session_id}/export.{fmt}")
-    def session_export(session_id: int, fmt: str, auth: Auth) -> FileResponse:
+    def session_export(session_id: Id, fmt: str, auth: Auth) -> FileResponse:
         if fmt not in ("csv", "parquet"):
             raise HTTPException(404, "export as .csv or .parquet")
         _own_session(auth[0], session_id)
@@ -597,10 +643,11 @@ def _check_rom(body: PatientIn) -> None:
         raise HTTPException(422, "range of motion: the lower limit must be below the upper")
 
 
-def _start(body: SessionIn, p: Patient, db: str, rate_hz: float,
-           design: dict[str, Any] | None = None) -> LiveSession:  # fmt: skip
-    """Validate against the patient's range of motion (nothing moves if refused), then start
-    the loop process; ``design`` is a stored controller file's content for imrac/pd."""
+def _session_settings(body: SessionIn, p: Patient, rate_hz: float,
+                      design: dict[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
+    """The settings of a session, validated against the patient's range of motion (an
+    HTTP 422 if refused: nothing moves); ``design`` is a stored controller file's content
+    for imrac/pd."""
     from ..experiments import ExperimentError, SpecError
     from ..hw.device import DeviceSpecError, parse_device_spec
     from ..trajectories import TrajectoryError
@@ -637,9 +684,4 @@ def _start(body: SessionIn, p: Patient, db: str, rate_hz: float,
         raise HTTPException(422, f"refused: {exc}") from None
     except (ExperimentError, SpecError) as exc:
         raise HTTPException(422, str(exc)) from None
-    ls = LiveSession(p.id)
-    try:
-        ls.start(settings, db)
-    except RuntimeError as exc:
-        raise HTTPException(422, f"the session could not start: {exc}") from None
-    return ls
+    return settings

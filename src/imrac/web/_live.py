@@ -423,6 +423,9 @@ class LiveSession:
     startup_s: float | None = None  # from start() to the process's "started"
     standby: str = "none"  # the process it ran in: "ready", "warming" (a standby) or "none"
     feed: deque[dict[str, Any]] = field(default_factory=lambda: deque(maxlen=2000))
+    estop_by: str = ""
+    _requested: set[str] = field(default_factory=set)  # "stop", "estop": pending or sent
+    _db: str | None = None
     _seq: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _proc: Any = None
@@ -448,12 +451,18 @@ class LiveSession:
         """Hand the settings to the standby process (or spawn one); return once it has opened
         the device and the record."""
         t_begin = time.monotonic()
+        self._db = db
         worker = _STANDBY.take()
         if worker is None:
             worker = _Worker(warm=False)
         else:
             self.standby = "ready" if worker.ready.is_set() else "warming"
-        self._proc, self._events = worker.proc, worker.events
+        with self._lock:
+            self._proc, self._events = worker.proc, worker.events
+            # A stop or e-stop asked while this session was being handed over: its loop sees
+            # it at its first period (the command there is zero), and the record keeps it.
+            for name in self._requested:
+                self._events[name].set()
         worker.jobs.put((settings, db))
         kind, value = self._wait_started(worker.done, t_begin + timeout_s)
         self.startup_s = round(time.monotonic() - t_begin, 3)
@@ -485,6 +494,7 @@ class LiveSession:
     def _drain(self, feed: Any, done: Any) -> None:
         try:
             self._follow(feed, done)
+            self._audit()
         finally:
             # The run is over: prepare the next session's process now, not during the run (its
             # warm-up would take CPU from the control loop).
@@ -531,14 +541,62 @@ class LiveSession:
             self._proc.join(timeout=10)
             return
 
-    def stop(self) -> None:
-        """End the run normally (motors to zero)."""
-        self._events["stop"].set()
+    def _audit(self) -> None:
+        """Who asked for the emergency stop, in the session's record (the loop recorded when
+        it acted)."""
+        if self.estop_requested_t is None or self.session_id < 0 or self._db is None:
+            return
+        from ..store import StoreError, append_event
 
-    def emergency_stop(self) -> None:
-        """Latch the safe state at the next control period."""
-        self.estop_requested_t = time.monotonic()
-        self._events["estop"].set()
+        t = (None if self.loop_t0_monotonic is None
+             else max(0.0, self.estop_requested_t - self.loop_t0_monotonic))  # fmt: skip
+        with contextlib.suppress(StoreError):  # the record's own failure is reported already
+            append_event(self._db, self.session_id, t, "audit",
+                         f"emergency stop requested by {self.estop_by or 'unknown'}")  # fmt: skip
+
+    def stop(self) -> None:
+        """End the run normally (motors to zero); while starting, it ends at its first period."""
+        with self._lock:
+            self._requested.add("stop")
+            if self._events:
+                self._events["stop"].set()
+
+    def emergency_stop(self, by: str = "") -> None:
+        """Latch the safe state at the next control period, in any state: a session still
+        starting gets it before its first period (nothing moves), never a previous session."""
+        with self._lock:
+            if self.estop_requested_t is None:
+                self.estop_requested_t = time.monotonic()
+                self.estop_by = by
+            self._requested.add("estop")
+            if self._events:
+                self._events["estop"].set()
+
+    @property
+    def state(self) -> str:
+        """``starting`` → ``running`` ⇄ ``paused`` → ``stopping`` → ``ended`` (the one state
+        the page shows; :attr:`outcome` says how it ended)."""
+        if self._ended.is_set():
+            return "ended"
+        if self.session_id < 0:
+            return "starting"
+        if self._requested:
+            return "stopping"
+        if self._events and self._events["paused"].is_set():
+            return "paused"
+        return "running"
+
+    @property
+    def outcome(self) -> str | None:
+        """How an ended session ended: ``completed``, ``stopped``, ``estop``, ``fault`` or
+        ``error`` (it never ran); None before it ends."""
+        if not self._ended.is_set():
+            return None
+        if self.report is None:
+            return "error"
+        if self.estop_requested_t is not None:
+            return "estop"
+        return str(self.report.get("final_state"))
 
     def wait(self, timeout: float | None = None) -> bool:
         """Wait for the outcome."""
