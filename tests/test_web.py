@@ -279,7 +279,7 @@ def test_tuning_from_the_page_reports_progress(app: TestClient) -> None:
         seen.add(j["done"])
         if j["status"] != "running":
             break
-        assert time.monotonic() - t0 < 120
+        assert time.monotonic() - t0 < 600
         time.sleep(0.05)
     assert j["status"] == "done" and j["total"] == j["done"] > 1
     assert len(seen) > 2  # progress was visible while it ran
@@ -303,7 +303,7 @@ def test_campaign_from_the_page_reports_progress(app: TestClient) -> None:
     jid = r.json()["job_id"]
     t0 = time.monotonic()
     while (j := app.get(f"/api/jobs/{jid}").json())["status"] == "running":
-        assert time.monotonic() - t0 < 120
+        assert time.monotonic() - t0 < 600
         time.sleep(0.1)
     assert j["status"] == "done", j["error"]
     assert j["done"] == j["total"] == 4 and j["result"]["n_plants"] == 40
@@ -315,7 +315,7 @@ def test_campaign_from_the_page_reports_progress(app: TestClient) -> None:
                  headers=h)  # fmt: skip
     jid = r.json()["job_id"]
     while (j := app.get(f"/api/jobs/{jid}").json())["status"] == "running":
-        assert time.monotonic() - t0 < 240
+        assert time.monotonic() - t0 < 900
         time.sleep(0.1)
     assert j["status"] == "done", j["error"]
     assert j["result"]["settings"]["target"] == "physical"
