@@ -111,6 +111,7 @@ def test_a_disk_that_fills_during_a_recorded_run_is_a_fault_with_a_report(tmp_pa
         assert p.stderr is not None
         banner = p.stderr.readline()  # printed when the loop starts
         assert "imrac run:" in banner, banner
+
         # Something is stored first, then the disk fills (another program, a log, a camera).
         def stored() -> int:  # WAL mode: the samples reach s.db-wal first
             return sum(f.stat().st_size for f in disk.glob("s.db*"))
