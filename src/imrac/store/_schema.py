@@ -8,8 +8,6 @@
 from __future__ import annotations
 
 import os
-import sqlite3
-import urllib.parse
 from typing import Any
 
 from sqlalchemy import (
@@ -138,15 +136,21 @@ def engine_for(db: str, create: bool = True, readonly: bool = False) -> Engine:
             raise StoreError(f"cannot read database {db!r}: no file")
         if not os.path.isfile(path):
             raise StoreError(f"{db} is not a database file")
-        uri = "file:" + urllib.parse.quote(os.path.abspath(path)) + "?mode=ro"
+        # Only a file that already is an SQLite database is opened: SQLite would make an empty
+        # file one (a reader must not).  The connection is read-write so that, closing last,
+        # it removes the -wal and -shm files as a writer does; a reader sets no pragma, so
+        # the file's journal mode stays as it is.
         try:
-            engine = create_engine(
-                "sqlite://",
-                creator=lambda: sqlite3.connect(uri, uri=True, check_same_thread=False, timeout=30),
-            )
-        except Exception as exc:  # pragma: no cover - sqlite3 is always there
+            with open(path, "rb") as fh:
+                head = fh.read(16)
+        except OSError as exc:
+            raise StoreError(f"cannot read database {db!r}: {exc.strerror or exc}") from None
+        if head != b"SQLite format 3\x00":
+            raise StoreError(f"{db} is not an imrac session store (not an SQLite database)")
+        try:
+            return create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
+        except Exception as exc:  # pragma: no cover - a bare path always makes a URL
             raise StoreError(f"cannot use database {db!r}: {_first_line(exc)}") from None
-        return engine
     if url.startswith("sqlite"):
         kwargs["connect_args"] = {"check_same_thread": False, "timeout": 30}
     try:
