@@ -176,15 +176,13 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
         raise RuntimeUsageError(_safety_flag_message(exc)) from None
     exercise_kw: dict[str, Any] = {}
     if args.trajectory != "gait":
-        path = Path(args.trajectory)
-        if not path.is_file():
-            raise RuntimeUsageError(
-                f"--trajectory must be 'gait' or a CSV file; {path} is not a readable file"
-            )
-        try:
-            exercise_kw = {"csv_text": path.read_text(encoding="utf-8-sig"), "csv_name": path.name}
-        except (OSError, UnicodeDecodeError) as exc:
-            raise RuntimeUsageError(f"cannot read --trajectory {path}: {exc}") from None
+        from .trajectories import read_trajectory_text
+
+        try:  # read up to its cap, never whole: a huge file is refused in bounded memory
+            text = read_trajectory_text(args.trajectory, "--trajectory")
+        except TrajectoryError as exc:
+            raise RuntimeUsageError(f"--trajectory must be 'gait' or a CSV file: {exc}") from None
+        exercise_kw = {"csv_text": text, "csv_name": Path(args.trajectory).name}
     exercise = Exercise(duration_s=duration, stride_s=args.stride, amplitude=args.amplitude,
                         limits=safety_cfg.limits, **exercise_kw)  # fmt: skip
     if args.record is not None:
