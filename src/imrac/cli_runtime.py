@@ -640,8 +640,9 @@ def add_runtime_parsers(sub: Any) -> None:
     v = sub.add_parser("virtual-device", help="the virtual exoskeleton behind a pseudo-terminal")
     v.add_argument("--pty", action="store_true", help="serve on a pty; prints its path first")
     v.add_argument("--family", default="amiri2023", choices=["amiri2023", "amiri2019"])
-    # The MCU's watchdog is a protection: bounded as the link timeout is (SAFETY_RANGES).
-    v.add_argument("--watchdog-ms", type=number_arg("--watchdog-ms", 1, 500, strict=False),
+    # The simulated MCU's watchdog: up to a minute (a test rules the watchdog out with one),
+    # never off; the real firmware's is compiled in (50 ms).
+    v.add_argument("--watchdog-ms", type=number_arg("--watchdog-ms", 1, 60_000, strict=False),
                    default=50.0)  # fmt: skip
     v.add_argument("--counts-per-rev", type=int_arg("--counts-per-rev", 1, MAX_COUNTS_PER_REV),
                    default=8192)  # fmt: skip
