@@ -570,8 +570,20 @@ def _cmd_sessions(args: argparse.Namespace) -> int:
 
 
 def _existing_db(db: str) -> None:
-    if "://" not in db and not Path(db).is_file():
+    """A reader's ``--db``: an SQLite file must already be a database (opening an empty or
+    foreign file would make it one: reading never creates)."""
+    if "://" in db and not db.startswith("sqlite:///"):
+        return
+    path = Path(db[len("sqlite:///") :] if db.startswith("sqlite:///") else db)
+    if not path.is_file():
         raise RuntimeUsageError(f"--db {db} is not a database file")
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(16)
+    except OSError as exc:
+        raise RuntimeUsageError(f"--db {db}: {exc.strerror or exc}") from None
+    if head != b"SQLite format 3\x00":
+        raise RuntimeUsageError(f"--db {db} is not an imrac session store (not an SQLite file)")
 
 
 def _cmd_export(args: argparse.Namespace) -> int:

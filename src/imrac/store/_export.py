@@ -31,7 +31,7 @@ def _not_a_store(db: str, exc: Exception) -> StoreError:
 
 def list_sessions(db: str) -> list[dict[str, Any]]:
     """Every session with its outcome and sample count, oldest first (reading only)."""
-    engine = engine_for(db, create=False, readonly=True)
+    engine = engine_for(db, create=False)
     try:
         with engine.connect() as conn:
             counts: dict[int, int] = {
@@ -62,7 +62,7 @@ def load_session(db: str, session_id: int) -> dict[str, Any]:
     ``rows`` are tuples in ``columns`` order; the gains are expanded into one column each,
     named by the session's ``gain_names``.
     """
-    engine = engine_for(db, create=False, readonly=True)
+    engine = engine_for(db, create=False)
     try:
         with engine.connect() as conn:
             meta = conn.execute(select(sessions).where(sessions.c.id == session_id)).mappings()

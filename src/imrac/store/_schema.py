@@ -125,8 +125,9 @@ def engine_for(db: str, create: bool = True, readonly: bool = False) -> Engine:
     SQLite runs in WAL mode with ``synchronous=NORMAL``: a committed transaction survives the
     process being killed, and readers (the clinician interface) never block the writer.
 
-    ``readonly`` (SQLite): opened read-only, as readers must: reading never creates or
-    changes a file (an empty or foreign file stays as it was, and is refused when queried).
+    ``readonly`` (SQLite), for readers: only a file that already is an SQLite database is
+    opened, and no table is created, so reading never creates a file or turns one (an empty
+    or foreign file) into a database.
     """
     url = database_url(db)
     kwargs: dict[str, Any] = {}
@@ -137,9 +138,9 @@ def engine_for(db: str, create: bool = True, readonly: bool = False) -> Engine:
         if not os.path.isfile(path):
             raise StoreError(f"{db} is not a database file")
         # Only a file that already is an SQLite database is opened: SQLite would make an empty
-        # file one (a reader must not).  The connection is read-write so that, closing last,
-        # it removes the -wal and -shm files as a writer does; a reader sets no pragma, so
-        # the file's journal mode stays as it is.
+        # file one (a reader must not).  Then the connection is the writer's kind (read-write,
+        # WAL): closing last, it removes the -wal and -shm files, and a reader beside a
+        # running session sees every commit.
         try:
             with open(path, "rb") as fh:
                 head = fh.read(16)
@@ -147,10 +148,7 @@ def engine_for(db: str, create: bool = True, readonly: bool = False) -> Engine:
             raise StoreError(f"cannot read database {db!r}: {exc.strerror or exc}") from None
         if head != b"SQLite format 3\x00":
             raise StoreError(f"{db} is not an imrac session store (not an SQLite database)")
-        try:
-            return create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
-        except Exception as exc:  # pragma: no cover - a bare path always makes a URL
-            raise StoreError(f"cannot use database {db!r}: {_first_line(exc)}") from None
+        create = False  # then opened as the writer opens it, without creating tables
     if url.startswith("sqlite"):
         kwargs["connect_args"] = {"check_same_thread": False, "timeout": 30}
     try:
