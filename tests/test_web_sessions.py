@@ -10,35 +10,17 @@ import sqlite3
 import threading
 import time
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy.orm import Session
 
-from imrac.store import engine_for
-from imrac.web import create_app, hash_password
-from imrac.web._models import Patient, User
+from imrac.web import create_app
 
-PATIENT = {"name": "Ada", "body_mass_kg": 62.0, "thigh_length_m": 0.44, "shank_length_m": 0.42}
+from .test_web import PATIENT, db
 
-
-@pytest.fixture
-def db(tmp_path: Path) -> str:
-    path = str(tmp_path / "web.db")
-    engine = engine_for(path)
-    with Session(engine) as s:
-        s.add(Patient(**PATIENT))
-        s.add(Patient(**{**PATIENT, "name": "Bob"}))
-        s.flush()
-        s.add(User(username="physio", password_hash=hash_password("physio-secret"),
-                   role="physiotherapist"))  # fmt: skip
-        s.add(User(username="ada", password_hash=hash_password("ada-secret-1"), role="patient",
-                   patient_id=1))  # fmt: skip
-        s.commit()
-    engine.dispose()
-    return path
+# The same store as the API tests': two patients, a physiotherapist and Ada's account.
+__all__ = ["db"]
 
 
 @pytest.fixture

@@ -7,7 +7,6 @@
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 from sqlalchemy import (
@@ -119,36 +118,14 @@ def database_url(db: str) -> str:
     return f"sqlite:///{db}"
 
 
-def engine_for(db: str, create: bool = True, readonly: bool = False) -> Engine:
+def engine_for(db: str, create: bool = True) -> Engine:
     """Engine for ``db`` (path, ``sqlite:///PATH`` or ``postgresql://...``), tables created.
 
     SQLite runs in WAL mode with ``synchronous=NORMAL``: a committed transaction survives the
     process being killed, and readers (the clinician interface) never block the writer.
-
-    ``readonly`` (SQLite), for readers: only a file that already is an SQLite database is
-    opened, and no table is created, so reading never creates a file or turns one (an empty
-    or foreign file) into a database.
     """
     url = database_url(db)
     kwargs: dict[str, Any] = {}
-    if url.startswith("sqlite") and readonly:
-        path = url[len("sqlite:///") :]
-        if not path or path == ":memory:":
-            raise StoreError(f"cannot read database {db!r}: no file")
-        if not os.path.isfile(path):
-            raise StoreError(f"{db} is not a database file")
-        # Only a file that already is an SQLite database is opened: SQLite would make an empty
-        # file one (a reader must not).  Then the connection is the writer's kind (read-write,
-        # WAL): closing last, it removes the -wal and -shm files, and a reader beside a
-        # running session sees every commit.
-        try:
-            with open(path, "rb") as fh:
-                head = fh.read(16)
-        except OSError as exc:
-            raise StoreError(f"cannot read database {db!r}: {exc.strerror or exc}") from None
-        if head != b"SQLite format 3\x00":
-            raise StoreError(f"{db} is not an imrac session store (not an SQLite database)")
-        create = False  # then opened as the writer opens it, without creating tables
     if url.startswith("sqlite"):
         kwargs["connect_args"] = {"check_same_thread": False, "timeout": 30}
     try:
