@@ -220,7 +220,12 @@ def test_live_session_emergency_stop_zero_within_one_period(app: TestClient, db:
     assert any(abs(row[i]) > 0 for row in before for i in volts)
     # History with its metrics, and exports.
     hist = app.get("/api/sessions?patient_id=1").json()
-    assert hist[-1]["id"] == sid and hist[-1]["tracking"]["hip"]["rms"] > 0
+    assert hist[-1]["id"] == sid and hist[-1]["outcome"] == "estop"
+    # Tracking figures only from a whole stride (2.5 s) or more (issue 16, item 4).
+    if hist[-1]["duration_s"] < 2.5:
+        assert hist[-1]["tracking"] is None and "too short" in hist[-1]["metrics_note"]
+    else:
+        assert hist[-1]["tracking"]["hip"]["rms"] > 0
     csv_text = app.get(f"/api/sessions/{sid}/export.csv").text
     assert csv_text.startswith("k,t_s,") and csv_text.count("\n") == len(data["rows"]) + 1
     import pyarrow.parquet as pq

@@ -78,6 +78,43 @@ def _store_error(db: str, exc: Exception) -> WebUsageError:
     return WebUsageError(f"cannot use database {db[:120]!r}: {first[:200]}")
 
 
+def _devices_arg(given: list[str] | None) -> dict[str, str]:
+    """``--device NAME=SPEC`` (repeatable) checked: the page chooses among these names only.
+    A serial port must be a character device that exists (a file is not a port)."""
+    import stat
+
+    from .hw.device import parse_device_spec
+    from .web import DEFAULT_DEVICES, check_devices
+
+    if not given:
+        return dict(DEFAULT_DEVICES)
+    devices: dict[str, str] = {}
+    for item in given:
+        name, eq, spec = item.partition("=")
+        if not eq or not name or not spec:
+            raise WebUsageError(f"--device must be NAME=SPEC (e.g. left=serial:/dev/ttyACM0), "
+                                f"got {item[:120]!r}")  # fmt: skip
+        if name in devices:
+            raise WebUsageError(f"--device {name!r} is given twice")
+        devices[name] = spec
+    try:
+        devices = check_devices(devices)
+    except ValueError as exc:
+        raise WebUsageError(f"--device: {exc}") from None
+    for name, spec in devices.items():
+        kind, opts = parse_device_spec(spec)
+        if kind == "serial":
+            port = str(opts["port"])
+            try:
+                is_char = stat.S_ISCHR(os.stat(port).st_mode)
+            except OSError as exc:
+                raise WebUsageError(f"--device {name}: {port}: {exc.strerror}") from None
+            if not is_char:
+                raise WebUsageError(f"--device {name}: {port} is not a serial port "
+                                    "(not a character device)")  # fmt: skip
+    return devices
+
+
 def _cmd_serve(args: argparse.Namespace) -> int:
     db = _db_arg(args.db)
     try:
@@ -92,16 +129,20 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         print(f"imrac serve: listening on {args.host}: reachable from the network", file=sys.stderr)
     if not 0 < args.port < 65536:
         raise WebUsageError(f"--port must be 1..65535, got {args.port}")
+    devices = _devices_arg(args.device)
     import uvicorn
 
     from .web import create_app
 
     try:
         with _created_on_error(db):
-            app = create_app(db)
+            app = create_app(db, devices=devices)
     except Exception as exc:  # an unreachable server, a locked or corrupt file
         raise _store_error(db, exc) from None
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    # A live stream ends by itself within seconds (the page reconnects): shutting down never
+    # waits long for one.
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning",
+                timeout_graceful_shutdown=5)  # fmt: skip
     return 0
 
 
@@ -170,6 +211,9 @@ def add_web_parsers(sub: Any) -> None:
     s.add_argument("--host", default="127.0.0.1", help="bind address (default loopback)")
     s.add_argument("--port", type=int, default=8000)
     s.add_argument("--db", default="sqlite:///imrac.db", help="sqlite:///PATH or postgresql://...")
+    s.add_argument("--device", action="append", metavar="NAME=SPEC",
+                   help="a device the page may choose, by NAME (repeatable; SPEC as for "
+                        "imrac run --device; default: virtual=virtual)")  # fmt: skip
     s.set_defaults(func=_cmd_serve)
 
     u = sub.add_parser("user", help="manage web accounts")

@@ -29,18 +29,27 @@ def _not_a_store(db: str, exc: Exception) -> StoreError:
     return StoreError(f"{db} is not an imrac session store ({_first_line(exc)})")
 
 
-def list_sessions(db: str) -> list[dict[str, Any]]:
-    """Every session with its outcome and sample count, oldest first (reading only)."""
+def list_sessions(
+    db: str, *, patient_id: int | None = None, session_id: int | None = None
+) -> list[dict[str, Any]]:
+    """Every session with its outcome and sample count, oldest first (reading only); only
+    ``patient_id``'s, or only session ``session_id``, when given."""
+    where = []
+    if patient_id is not None:
+        where.append(sessions.c.patient_id == patient_id)
+    if session_id is not None:
+        where.append(sessions.c.id == session_id)
     engine = engine_for(db, create=False)
     try:
         with engine.connect() as conn:
-            counts: dict[int, int] = {
-                int(sid): int(n)
-                for sid, n in conn.execute(
-                    select(samples.c.session_id, func.count()).group_by(samples.c.session_id)
-                ).all()
-            }
-            rows = conn.execute(select(sessions).order_by(sessions.c.id)).mappings().all()
+            rows = conn.execute(
+                select(sessions).where(*where).order_by(sessions.c.id)
+            ).mappings().all()  # fmt: skip
+            ids = [int(r["id"]) for r in rows]
+            count = select(samples.c.session_id, func.count()).group_by(samples.c.session_id)
+            if where:
+                count = count.where(samples.c.session_id.in_(ids))
+            counts: dict[int, int] = {int(sid): int(n) for sid, n in conn.execute(count).all()}
     except SQLAlchemyError as exc:
         raise _not_a_store(db, exc) from None
     finally:

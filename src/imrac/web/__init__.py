@@ -1,6 +1,6 @@
 """Clinician and patient interface: a FastAPI application over the runtime and the session store
 (``imrac serve``)."""
 
-from ._app import create_app, hash_password
+from ._app import DEFAULT_DEVICES, check_devices, create_app, hash_password
 
-__all__ = ["create_app", "hash_password"]
+__all__ = ["DEFAULT_DEVICES", "check_devices", "create_app", "hash_password"]

@@ -11,10 +11,11 @@ would leave the patient's range of motion is refused before anything moves.
 import contextlib
 import dataclasses
 import math
+import re
 import secrets
 import threading
 import time
-from collections.abc import AsyncIterator, Iterator
+from collections.abc import AsyncIterator, Iterator, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any
@@ -30,17 +31,22 @@ from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import Engine, delete, func, select
 from sqlalchemy.orm import Session, sessionmaker
 
-from ..store import engine_for, export_session, list_sessions, load_session
-from ._live import LiveSession
+from ..store import StoreError, engine_for, export_session, list_sessions, load_session
+from ._history import PLAIN_OUTCOME, summarize
+from ._live import FEED_PERIOD_S, LiveSession
 from ._models import Design, LoginAttempt, Patient, User, WebSession
 
-__all__ = ["create_app", "hash_password"]
+__all__ = ["DEFAULT_DEVICES", "check_devices", "create_app", "hash_password"]
 
 ROLES = ("physiotherapist", "patient")
 SESSION_TTL_S = 8 * 3600
 MAX_FAILURES = 5
 FAILURE_WINDOW_S = 300.0
 COOKIE = "imrac_session"
+DEVICE_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,39}$"
+DEFAULT_DEVICES = {"virtual": "virtual"}
+STREAM_S = 20.0  # a live stream's length; the browser reconnects where it left off
+_PENDING = object()
 _hasher = PasswordHasher()
 
 
@@ -147,13 +153,42 @@ class SessionIn(_Body):
     amplitude_pct: float = Field(default=50.0, ge=0.0, le=100.0)
     duration_s: float | None = Field(default=10.0, gt=0, le=3600)
     strides: int | None = Field(default=None, ge=1, le=2000)
-    device: str = Field(default="virtual", max_length=200)
+    # The name of a device configured on the server (``imrac serve --device NAME=SPEC``),
+    # never a device specification: the page must not make the server open a path or a host.
+    device: str = Field(default="virtual", pattern=DEVICE_NAME)
     family: str = Field(default="amiri2023", pattern="^amiri20(19|23)$")
     design_id: int | None = Field(default=None, ge=1, le=2**31)
 
 
-def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
-    """The ASGI application over the store ``db`` (SQLite path or database URL)."""
+def check_devices(devices: Mapping[str, str]) -> dict[str, str]:
+    """The server's devices ``{name: spec}``, checked: names of 1-40 letters, digits, ``_.-``
+    and specifications :func:`~imrac.hw.parse_device_spec` accepts (``ValueError`` naming the
+    one that is not)."""
+    from ..hw.device import DeviceSpecError, parse_device_spec
+
+    if not devices:
+        raise ValueError("no device configured")
+    out = {}
+    for name, spec in devices.items():
+        if not isinstance(name, str) or re.fullmatch(DEVICE_NAME, name) is None:
+            raise ValueError(f"device name {name!r}: 1-40 letters, digits, '_', '.', '-'")
+        try:
+            parse_device_spec(spec)
+        except DeviceSpecError as exc:
+            raise ValueError(str(exc)) from None
+        out[name] = spec
+    return out
+
+
+def create_app(
+    db: str = "imrac.db", *, rate_hz: float = 1000.0, devices: Mapping[str, str] | None = None
+) -> FastAPI:
+    """The ASGI application over the store ``db`` (SQLite path or database URL).
+
+    ``devices`` maps the names the page may choose to device specifications (default: one
+    simulated exoskeleton, ``{"virtual": "virtual"}``); the page never names a port or host.
+    """
+    device_specs = check_devices(DEFAULT_DEVICES if devices is None else devices)
     engine: Engine = engine_for(db)
     make_session = sessionmaker(engine, expire_on_commit=False)
 
@@ -396,6 +431,15 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
     # While served, a warm session process waits for the next session (docs/web.md, start-up).
     serve_with_standby(app)
 
+    @app.get("/api/devices")
+    def list_devices(auth: Auth) -> list[dict[str, Any]]:
+        """The devices configured on the server, by name (their specifications stay on it)."""
+        physio(auth[0])
+        from ..hw.device import parse_device_spec
+
+        kinds = {n: parse_device_spec(spec)[0] for n, spec in device_specs.items()}
+        return [{"name": n, "kind": k, "simulated": k == "virtual"} for n, k in kinds.items()]
+
     @app.post("/api/sessions", status_code=201)
     def start_session(body: SessionIn, user: Mutating, s: DB) -> dict[str, Any]:
         physio(user)
@@ -412,7 +456,11 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
             import json
 
             design = json.loads(d.spec)
+        if body.device not in device_specs:
+            raise HTTPException(422, f"unknown device {body.device!r}; this server has: "
+                                + ", ".join(device_specs))  # fmt: skip
         settings = _session_settings(body, p, rate_hz, design)  # refused before anything
+        settings["device_name"], settings["device"] = body.device, device_specs[body.device]
         with lock:
             cur = live["current"]
             if cur is not None and cur.running:
@@ -457,7 +505,8 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
             else cur.estop_requested_t - cur.loop_t0_monotonic
         )  # fmt: skip
         return {"session_id": cur.session_id, "status": "emergency stop", "state": cur.state,
-                "requested_at_s": at, "by": cur.estop_by}  # fmt: skip
+                "requested_at_s": at, "requested_epoch": cur.estop_requested_epoch,
+                "by": cur.estop_by}  # fmt: skip
 
     @app.post("/api/sessions/live/stop")
     def stop_session(user: Mutating) -> dict[str, Any]:
@@ -480,43 +529,101 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
     def resume_session(user: Mutating) -> dict[str, Any]:
         return _pause(user, False)
 
-    @app.get("/api/sessions/live")
-    def live_state(auth: Auth, since: int = 0) -> dict[str, Any]:
-        cur = _live_or_404()
-        user = auth[0]
-        if user.role == "patient" and user.patient_id != cur.patient_id:
-            raise HTTPException(403, "not your session")
+    def _visible_live(user: User) -> LiveSession | None:
+        """The live session if ``user`` may see it (a patient: their own only)."""
+        cur = live["current"]
+        if cur is None or (user.role == "patient" and user.patient_id != cur.patient_id):
+            return None
+        return cur
+
+    def _live_message(cur: LiveSession | None, since: int, user: User) -> dict[str, Any]:
+        """The one view of the live session that the poll and the stream both give: its state,
+        the feed's samples after ``since`` and, once it has ended, its summary."""
+        patient = user.role == "patient"
+        if cur is None:
+            return {"session_id": None, "patient_id": None, "running": False, "state": "idle",
+                    "outcome": None, "final_state": None, "t_s": None, "faults": [],
+                    "error": None, "samples": [], "summary": None, "estop": None}  # fmt: skip
         rep = cur.report or {}
+        faults = list(rep.get("faults", []))
+        error = cur.error
+        state, outcome = cur.state, cur.outcome
+        if state == "ended" and cur.summary is None and cur.session_id > 0:
+            with contextlib.suppress(StoreError):
+                found = list_sessions(db, session_id=cur.session_id)
+                cur.summary = summarize(found[0]) if found else None
+        summary = cur.summary
+        if patient:
+            plain = PLAIN_OUTCOME.get(outcome or "", "")
+            faults = [{"t_s": f.get("t_s"), "cause": plain} for f in faults][:1]
+            error = PLAIN_OUTCOME["error"] if error else None
+            if summary is not None:
+                summary = {**summary, "faults": faults, "status": plain}
         return {
-            "session_id": cur.session_id, "running": cur.running, "state": cur.state,
-            "outcome": cur.outcome, "final_state": rep.get("final_state"),
-            "faults": rep.get("faults", []), "error": cur.error, "samples": cur.since(since),
+            "session_id": cur.session_id, "patient_id": cur.patient_id, "running": cur.running,
+            "state": state, "outcome": outcome, "final_state": rep.get("final_state"),
+            "t_s": cur.last_t_s, "faults": faults, "error": error,
+            "samples": cur.since(since), "summary": summary, "estop": cur.estop_info(),
         }  # fmt: skip
 
-    @app.get("/api/sessions/live/stream", include_in_schema=False)
-    def live_stream(auth: Auth) -> StreamingResponse:
+    @app.get("/api/sessions/live")
+    def live_state(
+        auth: Auth, since: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0
+    ) -> dict[str, Any]:
         cur = _live_or_404()
         user = auth[0]
         if user.role == "patient" and user.patient_id != cur.patient_id:
             raise HTTPException(403, "not your session")
+        return _live_message(cur, since, user)
+
+    @app.get("/api/sessions/live/stream")
+    def live_stream(
+        auth: Auth,
+        since: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,
+        last_event_id: Annotated[str | None, Header(max_length=60)] = None,
+    ) -> StreamingResponse:
+        """The live view as server-sent events: one stream per page, whatever session is live
+        (``idle`` when none, or another patient's).  Each message's id is
+        ``SESSION:SEQ``, the cursor: a reconnecting browser sends it back (``Last-Event-ID``)
+        and the stream resumes after it, so no sample is sent twice or skipped.  A message
+        comes with new samples (at most every :data:`FEED_PERIOD_S`), on a change of state, or
+        once a second.  A stream ends after :data:`STREAM_S` (the browser reconnects at once),
+        so a server shutting down never waits on it."""
+        user = auth[0]
+        resume_sid, resume_seq = None, since
+        if last_event_id:
+            sid_s, _, seq_s = last_event_id.partition(":")
+            with contextlib.suppress(ValueError):
+                resume_sid, resume_seq = int(sid_s), max(0, int(seq_s))
 
         def events() -> Iterator[str]:
             import json
 
-            seq = 0
-            while True:
-                batch = cur.since(seq)
-                if batch:
-                    seq = batch[-1]["seq"]
-                    yield f"data: {json.dumps(batch)}\n\n"
-                elif not cur.running:
-                    rep = cur.report or {}
-                    end = {"final_state": rep.get("final_state"), "faults": rep.get("faults", [])}
-                    yield "event: end\ndata: " + json.dumps(end) + "\n\n"
-                    return
-                time.sleep(0.04)
+            yield "retry: 200\n\n"
+            end = time.monotonic() + STREAM_S
+            shown: Any = _PENDING
+            seq, sent_at, last_sig = 0, 0.0, None
+            while time.monotonic() < end:
+                cur = _visible_live(user)
+                if cur is not shown:
+                    shown = cur
+                    resumes = cur is not None and (resume_sid is None or resume_sid
+                                                   == cur.session_id)  # fmt: skip
+                    seq = resume_seq if resumes else 0
+                msg = _live_message(cur, seq, user)
+                sig = (msg["session_id"], msg["state"], len(msg["faults"]),
+                       msg["summary"] is not None, msg["estop"] is not None)  # fmt: skip
+                now = time.monotonic()
+                if msg["samples"] or sig != last_sig or now - sent_at >= 1.0:
+                    if msg["samples"]:
+                        seq = msg["samples"][-1]["seq"]
+                    sid = msg["session_id"] if msg["session_id"] is not None else ""
+                    yield f"id: {sid}:{seq}\ndata: {json.dumps(msg)}\n\n"
+                    sent_at, last_sig = now, sig
+                time.sleep(FEED_PERIOD_S)
 
-        return StreamingResponse(events(), media_type="text/event-stream")
+        return StreamingResponse(events(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-store"})  # fmt: skip
 
     # ----------------------------------------------------------------- tuning
 
@@ -591,22 +698,25 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
     def sessions(
         auth: Auth, patient_id: Annotated[int | None, Query(ge=1, le=2**63 - 1)] = None
     ) -> list[dict[str, Any]]:
+        """The recorded sessions (a patient's own only), each as :func:`summarize` gives it."""
         user = auth[0]
-        if user.role == "patient":
+        patient = user.role == "patient"
+        if patient:
+            if user.patient_id is None:  # an account not linked to a record sees nothing
+                return []
             patient_id = user.patient_id
-        rows = list_sessions(db)
-        out = []
-        for r in rows:
-            if patient_id is not None and r.get("patient_id") != patient_id:
-                continue
-            rep = r.get("report") or {}
-            out.append({
-                "id": r["id"], "patient_id": r.get("patient_id"), "controller": r["controller"],
-                "started_at": r["started_at"], "final_state": r["final_state"],
-                "samples": r["samples"], "tracking": rep.get("tracking"),
-                "faults": rep.get("faults"),
-            })  # fmt: skip
-        return out
+        return [summarize(r, for_patient=patient)
+                for r in list_sessions(db, patient_id=patient_id)]  # fmt: skip
+
+    @app.get("/api/sessions/{session_id}/summary")
+    def session_summary(session_id: Id, auth: Auth) -> dict[str, Any]:
+        user = auth[0]
+        rows = list_sessions(db, session_id=session_id)
+        if not rows:
+            raise HTTPException(404, f"no session {session_id}")
+        if user.role == "patient" and rows[0].get("patient_id") != user.patient_id:
+            raise HTTPException(403, "patients see only their own sessions")
+        return summarize(rows[0], for_patient=user.role == "patient")
 
     def _own_session(user: User, session_id: int) -> dict[str, Any]:
         try:
@@ -649,17 +759,12 @@ def _session_settings(body: SessionIn, p: Patient, rate_hz: float,
     HTTP 422 if refused: nothing moves); ``design`` is a stored controller file's content
     for imrac/pd."""
     from ..experiments import ExperimentError, SpecError
-    from ..hw.device import DeviceSpecError, parse_device_spec
     from ..trajectories import TrajectoryError
     from ._live import build_plan
 
     duration = body.duration_s if body.strides is None else body.strides * body.stride_s
     if duration is None or not math.isfinite(duration) or duration <= 0:
         raise HTTPException(422, "give a duration or a number of strides")
-    try:
-        parse_device_spec(body.device)
-    except DeviceSpecError as exc:
-        raise HTTPException(422, str(exc)) from None
     settings = {
         **body.model_dump(), "duration_s": duration, "rate_hz": rate_hz, "patient_id": p.id,
         "hip_deg": [p.hip_min_deg, p.hip_max_deg], "knee_deg": [p.knee_min_deg, p.knee_max_deg],

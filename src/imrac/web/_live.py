@@ -267,6 +267,9 @@ def _run_session(
                 "strides": int(s.t_s // stride),
                 "time_left_s": round(max(0.0, duration - s.t_s), 2),
                 "paused": paused.is_set(),
+                # When this period's command went out (wall clock: the e-stop's latency is
+                # measured from the click to the first zero command).
+                "epoch": round(time.time(), 4),
             })  # fmt: skip
         except queue.Full:
             pass  # the browser is behind: drop, never block the loop
@@ -424,6 +427,11 @@ class LiveSession:
     standby: str = "none"  # the process it ran in: "ready", "warming" (a standby) or "none"
     feed: deque[dict[str, Any]] = field(default_factory=lambda: deque(maxlen=2000))
     estop_by: str = ""
+    estop_requested_epoch: float | None = None
+    estop_state: str | None = None  # the state the e-stop found the session in
+    fault_epoch: float | None = None  # the first zero command for a fault (the e-stop's too)
+    last_t_s: float | None = None
+    summary: dict[str, Any] | None = None  # set by the web app once the session has ended
     _requested: set[str] = field(default_factory=set)  # "stop", "estop": pending or sent
     _db: str | None = None
     _seq: int = 0
@@ -508,13 +516,7 @@ class LiveSession:
             except queue.Empty:
                 x = None
             if x is not None:
-                if self.loop_t0_monotonic is None:
-                    self.loop_t0_monotonic = x["t0_monotonic"]
-                x.pop("t0_monotonic", None)
-                with self._lock:
-                    self._seq += 1
-                    x["seq"] = self._seq
-                    self.feed.append(x)
+                self._take(x)
                 continue
             try:
                 kind, value = done.get_nowait()
@@ -529,17 +531,34 @@ class LiveSession:
                     x = feed.get(timeout=0.1)
                 except queue.Empty:
                     break
-                x.pop("t0_monotonic", None)
-                with self._lock:
-                    self._seq += 1
-                    x["seq"] = self._seq
-                    self.feed.append(x)
+                self._take(x)
             if kind == "done":
                 self.report = value
             else:
                 self.error = str(value)
             self._proc.join(timeout=10)
             return
+
+    def _take(self, x: dict[str, Any]) -> None:
+        """One feed entry from the session process, numbered: ``seq`` is the browsers' cursor."""
+        if self.loop_t0_monotonic is None:
+            self.loop_t0_monotonic = x["t0_monotonic"]
+        x.pop("t0_monotonic", None)
+        if x.get("faults") and self.fault_epoch is None:
+            self.fault_epoch = x.get("epoch")
+        with self._lock:
+            self._seq += 1
+            x["seq"] = self._seq
+            self.feed.append(x)
+            self.last_t_s = x.get("t_s")
+
+    def estop_info(self) -> dict[str, Any] | None:
+        """The e-stop, if one was asked for: when (wall-clock epoch), by whom, in which state,
+        and when the loop commanded zero duty (``acted_epoch``; None until it has)."""
+        if self.estop_requested_epoch is None:
+            return None
+        return {"requested_epoch": self.estop_requested_epoch, "acted_epoch": self.fault_epoch,
+                "by": self.estop_by, "state": self.estop_state}  # fmt: skip
 
     def _audit(self) -> None:
         """Who asked for the emergency stop, in the session's record (the loop recorded when
@@ -564,10 +583,13 @@ class LiveSession:
     def emergency_stop(self, by: str = "") -> None:
         """Latch the safe state at the next control period, in any state: a session still
         starting gets it before its first period (nothing moves), never a previous session."""
+        state = self.state
         with self._lock:
             if self.estop_requested_t is None:
                 self.estop_requested_t = time.monotonic()
+                self.estop_requested_epoch = time.time()
                 self.estop_by = by
+                self.estop_state = state
             self._requested.add("estop")
             if self._events:
                 self._events["estop"].set()
