@@ -77,6 +77,7 @@ def test_web_session_on_postgres(pg_url: str) -> None:
         h = {"X-CSRF-Token": tok}
         pid = c.post("/api/patients", headers=h, json={
             "name": "P", "body_mass_kg": 70, "thigh_length_m": 0.45, "shank_length_m": 0.43,
+            "record_number": f"PG-{time.time_ns()}", "date_of_birth": "1980-05-01",
         }).json()["id"]  # fmt: skip
         assert c.post("/api/sessions", headers=h, json={"patient_id": pid, "duration_s": 0.5}
                       ).status_code == 201  # fmt: skip

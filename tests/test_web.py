@@ -4,10 +4,12 @@ motion refused before anything moves, a live session stopped by the emergency st
 from __future__ import annotations
 
 import io
+import itertools
 import sqlite3
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
@@ -19,6 +21,13 @@ from imrac.web import create_app, hash_password
 from imrac.web._models import Patient, User
 
 PATIENT = {"name": "Ada", "body_mass_kg": 62.0, "thigh_length_m": 0.44, "shank_length_m": 0.42}
+_numbers = itertools.count(100)
+
+
+def new_patient(**fields: Any) -> dict[str, Any]:
+    """A patient as the page sends one: a fresh record number each time (they are unique)."""
+    return {**PATIENT, "record_number": f"R-{next(_numbers)}", "date_of_birth": "1961-03-14",
+            **fields}  # fmt: skip
 
 
 @pytest.fixture
@@ -26,8 +35,10 @@ def db(tmp_path: Path) -> str:
     path = str(tmp_path / "web.db")
     engine = engine_for(path)
     with Session(engine) as s:
-        s.add(Patient(**PATIENT))
-        s.add(Patient(**{**PATIENT, "name": "Bob"}))
+        s.add(Patient(**PATIENT, record_number="R-1", date_of_birth="1958-07-02"))
+        s.add(
+            Patient(**{**PATIENT, "name": "Bob"}, record_number="R-2", date_of_birth="1970-01-30")
+        )
         s.flush()
         s.add(User(username="physio", password_hash=hash_password("physio-secret"),
                    role="physiotherapist"))  # fmt: skip
@@ -67,8 +78,8 @@ MATRIX = [
     ("GET", "/api/patients", None, (401, 200, 200)),
     ("GET", "/api/patients/1", None, (401, 200, 200)),
     ("GET", "/api/patients/2", None, (401, 403, 200)),
-    ("POST", "/api/patients", PATIENT, (401, 403, 201)),
-    ("PUT", "/api/patients/2", {**PATIENT, "notes": "x"}, (401, 403, 200)),
+    ("POST", "/api/patients", new_patient(), (401, 403, 201)),
+    ("PUT", "/api/patients/2", new_patient(notes="x"), (401, 403, 200)),
     ("POST", "/api/patients/2/archive", None, (401, 403, 200)),
     ("POST", "/api/sessions", {"patient_id": 1, "duration_s": 0.5}, (401, 403, 201)),
     ("GET", "/api/sessions", None, (401, 200, 200)),
@@ -134,9 +145,10 @@ def _wait_end(c: TestClient, timeout: float = 15.0) -> dict:
 
 def test_csrf_required_on_every_state_change(app: TestClient) -> None:
     tok = login(app, "physio", "physio-secret")
-    assert app.post("/api/patients", json=PATIENT).status_code == 403
-    assert app.post("/api/patients", json=PATIENT, headers={"X-CSRF-Token": "x"}).status_code == 403
-    assert app.post("/api/patients", json=PATIENT, headers={"X-CSRF-Token": tok}).status_code == 201
+    body = new_patient()
+    assert app.post("/api/patients", json=body).status_code == 403
+    assert app.post("/api/patients", json=body, headers={"X-CSRF-Token": "x"}).status_code == 403
+    assert app.post("/api/patients", json=body, headers={"X-CSRF-Token": tok}).status_code == 201
 
 
 def test_cookie_flags_and_password_hashes(app: TestClient, db: str) -> None:
@@ -163,9 +175,9 @@ def test_login_rate_limited(app: TestClient) -> None:
 def test_bad_form_input_gets_a_clear_message(app: TestClient) -> None:
     tok = login(app, "physio", "physio-secret")
     h = {"X-CSRF-Token": tok}
-    r = app.post("/api/patients", json={**PATIENT, "body_mass_kg": -3}, headers=h)
+    r = app.post("/api/patients", json=new_patient(body_mass_kg=-3), headers=h)
     assert r.status_code == 422 and "body_mass_kg" in r.text
-    narrow = {**PATIENT, "knee_min_deg": 5, "knee_max_deg": 20, "hip_min_deg": 0,
+    narrow = {**new_patient(), "knee_min_deg": 5, "knee_max_deg": 20, "hip_min_deg": 0,
               "hip_max_deg": 10}  # fmt: skip
     r = app.post("/api/patients", json=narrow, headers=h)
     assert r.status_code == 201
@@ -176,7 +188,7 @@ def test_walk_beyond_the_patients_range_is_refused_before_anything_moves(
 ) -> None:
     tok = login(app, "physio", "physio-secret")
     h = {"X-CSRF-Token": tok}
-    stiff = app.post("/api/patients", json={**PATIENT, "name": "Stiff", "knee_max_deg": 30},
+    stiff = app.post("/api/patients", json=new_patient(name="Stiff", knee_max_deg=30),
                      headers=h).json()  # fmt: skip
     # Normal walking flexes the knee to 59°; 80 % of it is 47° > 30°.
     r = app.post("/api/sessions", json={"patient_id": stiff["id"], "amplitude_pct": 80,

@@ -17,7 +17,7 @@ from fastapi.testclient import TestClient
 
 from imrac.web import create_app
 
-from .test_web import PATIENT, db
+from .test_web import db, new_patient
 
 # The same store as the API tests': two patients, a physiotherapist and Ada's account.
 __all__ = ["db"]
@@ -126,9 +126,9 @@ def test_a_patient_controls_only_their_own_session(app: Any) -> None:
     ("method", "path", "body"),
     [
         ("POST", "/api/login", '{"username": "physio", "password": NaN}'),
-        ("POST", "/api/patients", json.dumps({**PATIENT, "body_mass_kg": float("nan")})),
-        ("POST", "/api/patients", json.dumps({**PATIENT, "thigh_length_m": float("inf")})),
-        ("PUT", "/api/patients/1", json.dumps({**PATIENT, "shank_length_m": float("-inf")})),
+        ("POST", "/api/patients", json.dumps({**new_patient(), "body_mass_kg": float("nan")})),
+        ("POST", "/api/patients", json.dumps({**new_patient(), "thigh_length_m": float("inf")})),
+        ("PUT", "/api/patients/1", json.dumps({**new_patient(), "shank_length_m": float("-inf")})),
         ("POST", "/api/sessions", '{"patient_id": 1, "duration_s": Infinity}'),
         ("POST", "/api/sessions", '{"patient_id": 1, "stride_s": NaN}'),
         ("POST", "/api/sessions", '{"patient_id": 99999999999999999999999}'),

@@ -4,7 +4,7 @@ The runtime writes it (:class:`SessionRecorder`); the clinician interface and
 ``imrac sessions`` / ``imrac export`` read it.
 """
 
-from ._export import export_session, list_sessions, load_session
+from ._export import export_session, list_sessions, load_session, write_session
 from ._recorder import RecordSummary, SessionRecorder, append_event
 from ._schema import SAMPLE_COLUMNS, StoreError, engine_for
 
@@ -18,4 +18,5 @@ __all__ = [
     "export_session",
     "list_sessions",
     "load_session",
+    "write_session",
 ]

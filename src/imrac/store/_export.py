@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from sqlalchemy import func, select
 from sqlalchemy.exc import SQLAlchemyError
@@ -22,7 +23,7 @@ from ._schema import (
     sessions,
 )
 
-__all__ = ["export_session", "list_sessions", "load_session"]
+__all__ = ["export_session", "list_sessions", "load_session", "write_session"]
 
 
 def _not_a_store(db: str, exc: Exception) -> StoreError:
@@ -109,6 +110,30 @@ def load_session(db: str, session_id: int) -> dict[str, Any]:
     return {"session": info, "columns": columns, "rows": rows, "events": evs}
 
 
+def write_session(db: str, session_id: int, fh: BinaryIO, kind: str) -> int:
+    """Write one session's samples to the open binary file ``fh`` as ``kind`` (``"csv"`` or
+    ``"parquet"``); returns the rows (the web streams exports from an unnamed file)."""
+    if kind not in ("csv", "parquet"):
+        raise StoreError(f"export as csv or parquet, not {kind!r}")
+    data = load_session(db, session_id)
+    if kind == "csv":
+        text = io.TextIOWrapper(fh, encoding="utf-8", newline="", write_through=True)
+        w = csv.writer(text)
+        w.writerow(data["columns"])
+        w.writerows(data["rows"])
+        text.detach()  # leave ``fh`` open for the caller
+    else:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        cols = list(zip(*data["rows"], strict=True)) if data["rows"] else [()] * len(
+            data["columns"])  # fmt: skip
+        table = pa.table({name: list(col) for name, col in zip(data["columns"], cols,
+                                                                 strict=True)})  # fmt: skip
+        pq.write_table(table, fh)
+    return len(data["rows"])
+
+
 def export_session(db: str, session_id: int, path: str | os.PathLike[str]) -> int:
     """Write one session's samples to ``path`` (``.csv`` or ``.parquet``); returns the rows.
 
@@ -118,26 +143,12 @@ def export_session(db: str, session_id: int, path: str | os.PathLike[str]) -> in
     kind = target.suffix.lower()
     if kind not in (".csv", ".parquet"):
         raise StoreError(f"export file must end in .csv or .parquet, got {target.name!r}")
-    data = load_session(db, session_id)
     fd, tmp = tempfile.mkstemp(dir=target.parent or ".", prefix=".export-", suffix=kind)
-    os.close(fd)
     try:
-        if kind == ".csv":
-            with open(tmp, "w", newline="", encoding="utf-8") as fh:
-                w = csv.writer(fh)
-                w.writerow(data["columns"])
-                w.writerows(data["rows"])
-        else:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-
-            cols = list(zip(*data["rows"], strict=True)) if data["rows"] else [()] * len(
-                data["columns"])  # fmt: skip
-            table = pa.table({name: list(col) for name, col in zip(data["columns"], cols,
-                                                                     strict=True)})  # fmt: skip
-            pq.write_table(table, tmp)
+        with os.fdopen(fd, "wb") as fh:
+            n = write_session(db, session_id, fh, kind[1:])
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return len(data["rows"])
+    return n

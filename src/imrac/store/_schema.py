@@ -118,6 +118,30 @@ def database_url(db: str) -> str:
     return f"sqlite:///{db}"
 
 
+def _add_new_columns(engine: Engine) -> None:
+    """A store made by an earlier version gets the nullable columns (and their indexes) added
+    since: ``create_all`` creates missing tables only, never a missing column."""
+    from sqlalchemy import inspect
+
+    insp = inspect(engine)
+    present = set(insp.get_table_names())
+    with engine.begin() as conn:
+        for table in metadata.sorted_tables:
+            if table.name not in present:
+                continue
+            have = {c["name"] for c in insp.get_columns(table.name)}
+            added = False
+            for col in table.columns:
+                if col.name in have or not col.nullable or col.primary_key:
+                    continue
+                kind = col.type.compile(dialect=engine.dialect)
+                conn.exec_driver_sql(f'ALTER TABLE "{table.name}" ADD COLUMN "{col.name}" {kind}')
+                added = True
+            if added:
+                for index in table.indexes:
+                    index.create(conn, checkfirst=True)
+
+
 def engine_for(db: str, create: bool = True) -> Engine:
     """Engine for ``db`` (path, ``sqlite:///PATH`` or ``postgresql://...``), tables created.
 
@@ -145,6 +169,7 @@ def engine_for(db: str, create: bool = True) -> Engine:
     if create:
         try:
             metadata.create_all(engine)
+            _add_new_columns(engine)
         except Exception as exc:
             raise StoreError(f"cannot open database {db!r}: {_first_line(exc)}") from None
     return engine

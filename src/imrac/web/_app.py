@@ -10,6 +10,7 @@ would leave the patient's range of motion is refused before anything moves.
 
 import contextlib
 import dataclasses
+import datetime
 import math
 import re
 import secrets
@@ -31,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import Engine, delete, func, select
 from sqlalchemy.orm import Session, sessionmaker
 
-from ..store import StoreError, engine_for, export_session, list_sessions, load_session
+from ..store import StoreError, engine_for, list_sessions, load_session, write_session
 from ._history import PLAIN_OUTCOME, summarize
 from ._live import FEED_PERIOD_S, LiveSession
 from ._models import Design, LoginAttempt, Patient, User, WebSession
@@ -45,6 +46,7 @@ FAILURE_WINDOW_S = 300.0
 COOKIE = "imrac_session"
 DEVICE_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,39}$"
 DEFAULT_DEVICES = {"virtual": "virtual"}
+RECORD_NUMBER = r"^[A-Za-z0-9][A-Za-z0-9/._-]*$"
 STREAM_S = 20.0  # a live stream's length; the browser reconnects where it left off
 _PENDING = object()
 _hasher = PasswordHasher()
@@ -73,6 +75,12 @@ class LoginIn(_Body):
 
 class PatientIn(_Body):
     name: str = Field(min_length=1, max_length=200)
+    # The clinic's record number (unique: two patients may share a name, never this) and the
+    # date of birth, which tell namesakes apart on the page.
+    record_number: str = Field(
+        min_length=1, max_length=40, pattern=r"^[A-Za-z0-9][A-Za-z0-9/._-]*$"
+    )
+    date_of_birth: datetime.date
     body_mass_kg: float = Field(gt=10, lt=300)
     thigh_length_m: float = Field(gt=0.2, lt=0.8)
     shank_length_m: float = Field(gt=0.2, lt=0.8)
@@ -320,11 +328,27 @@ def create_app(
 
     # --------------------------------------------------------------- patients
 
+    def patient_view(p: Patient, user: User) -> dict[str, Any]:
+        out = p.to_dict()
+        if user.role == "patient":
+            out.pop("notes")  # the clinical notes are the physiotherapists'
+        return out
+
+    def unique_record_number(s: Session, number: str, patient_id: int | None) -> None:
+        other = s.scalar(select(Patient).where(Patient.record_number == number))
+        if other is not None and other.id != patient_id:
+            raise HTTPException(409, f"record number {number} is patient {other.id}'s")
+
+    def patient_fields(body: PatientIn) -> dict[str, Any]:
+        return {**body.model_dump(), "date_of_birth": body.date_of_birth.isoformat()}
+
     @app.get("/api/patients")
     def patients(auth: Auth, s: DB, archived: bool = False) -> list[dict[str, Any]]:
         user = auth[0]
         if user.role == "patient":
-            return [visible_patient(s, user, user.patient_id or -1).to_dict()]
+            if user.patient_id is None:
+                return []
+            return [patient_view(visible_patient(s, user, user.patient_id), user)]
         q = select(Patient).order_by(Patient.id)
         if not archived:
             q = q.where(Patient.archived.is_(False))
@@ -334,32 +358,46 @@ def create_app(
     def create_patient(body: PatientIn, user: Mutating, s: DB) -> dict[str, Any]:
         physio(user)
         _check_rom(body)
-        p = Patient(**body.model_dump())
+        unique_record_number(s, body.record_number, None)
+        p = Patient(**patient_fields(body))
         s.add(p)
         s.commit()
         return p.to_dict()
 
     @app.get("/api/patients/{patient_id}")
     def get_patient(patient_id: Id, auth: Auth, s: DB) -> dict[str, Any]:
-        return visible_patient(s, auth[0], patient_id).to_dict()
+        return patient_view(visible_patient(s, auth[0], patient_id), auth[0])
 
     @app.put("/api/patients/{patient_id}")
     def edit_patient(patient_id: Id, body: PatientIn, user: Mutating, s: DB) -> dict[str, Any]:
         physio(user)
         _check_rom(body)
         p = visible_patient(s, user, patient_id)
-        for k, v in body.model_dump().items():
+        unique_record_number(s, body.record_number, p.id)
+        for k, v in patient_fields(body).items():
             setattr(p, k, v)
+        s.commit()
+        return p.to_dict()
+
+    def set_archived(patient_id: int, user: User, s: Session, on: bool) -> dict[str, Any]:
+        physio(user)
+        p = visible_patient(s, user, patient_id)
+        cur = live["current"]
+        if on and cur is not None and cur.running and cur.patient_id == p.id:
+            raise HTTPException(409, "this patient's session is running: stop it first")
+        p.archived = on
         s.commit()
         return p.to_dict()
 
     @app.post("/api/patients/{patient_id}/archive")
     def archive_patient(patient_id: Id, user: Mutating, s: DB) -> dict[str, Any]:
-        physio(user)
-        p = visible_patient(s, user, patient_id)
-        p.archived = True
-        s.commit()
-        return p.to_dict()
+        """Hide a patient from the list (nothing is deleted: :func:`restore_patient` undoes)."""
+        return set_archived(patient_id, user, s, True)
+
+    @app.post("/api/patients/{patient_id}/restore")
+    def restore_patient(patient_id: Id, user: Mutating, s: DB) -> dict[str, Any]:
+        """Undo an archive."""
+        return set_archived(patient_id, user, s, False)
 
     # ---------------------------------------------------------------- designs
 
@@ -711,44 +749,60 @@ def create_app(
     @app.get("/api/sessions/{session_id}/summary")
     def session_summary(session_id: Id, auth: Auth) -> dict[str, Any]:
         user = auth[0]
+        return summarize(_own_session(user, session_id), for_patient=user.role == "patient")
+
+    def _own_session(user: User, session_id: int) -> dict[str, Any]:
+        """The store's row of session ``session_id`` if ``user`` may see it (404, 403)."""
         rows = list_sessions(db, session_id=session_id)
         if not rows:
             raise HTTPException(404, f"no session {session_id}")
         if user.role == "patient" and rows[0].get("patient_id") != user.patient_id:
             raise HTTPException(403, "patients see only their own sessions")
-        return summarize(rows[0], for_patient=user.role == "patient")
-
-    def _own_session(user: User, session_id: int) -> dict[str, Any]:
-        try:
-            data = load_session(db, session_id)
-        except ValueError:
-            raise HTTPException(404, f"no session {session_id}") from None
-        if user.role == "patient" and data["session"].get("patient_id") != user.patient_id:
-            raise HTTPException(403, "patients see only their own sessions")
-        return data
+        return rows[0]
 
     @app.get("/api/sessions/{session_id}/samples")
-    def session_samples(session_id: Id, auth: Auth, every: int = 20) -> dict[str, Any]:
-        data = _own_session(auth[0], session_id)
-        step = max(1, int(every))
-        rows = data["rows"][::step]
-        return {"columns": data["columns"], "rows": rows, "events": data["events"]}
+    def session_samples(
+        session_id: Id, auth: Auth, every: Annotated[int, Query(ge=1, le=10**6)] = 20
+    ) -> dict[str, Any]:
+        _own_session(auth[0], session_id)
+        data = load_session(db, session_id)
+        return {"columns": data["columns"], "rows": data["rows"][::every],
+                "events": data["events"]}  # fmt: skip
 
     @app.get("/api/sessions/{session_id}/export.{fmt}")
-    def session_export(session_id: Id, fmt: str, auth: Auth) -> FileResponse:
+    def session_export(session_id: Id, fmt: str, auth: Auth) -> StreamingResponse:
+        """The session's samples as CSV or Parquet, streamed from a file with no name (it
+        is gone when the answer is sent, or the server stops: nothing is left behind)."""
         if fmt not in ("csv", "parquet"):
             raise HTTPException(404, "export as .csv or .parquet")
         _own_session(auth[0], session_id)
         import tempfile
 
-        tmp = Path(tempfile.mkdtemp()) / f"session-{session_id}.{fmt}"
-        export_session(db, session_id, tmp)
-        return FileResponse(tmp, filename=tmp.name)
+        fh = tempfile.TemporaryFile()
+        try:
+            write_session(db, session_id, fh, fmt)
+            fh.seek(0)
+        except BaseException:
+            fh.close()
+            raise
+
+        def chunks() -> Iterator[bytes]:
+            with fh:
+                while block := fh.read(1 << 16):
+                    yield block
+
+        media = "text/csv" if fmt == "csv" else "application/vnd.apache.parquet"
+        name = f"session-{session_id}.{fmt}"
+        return StreamingResponse(chunks(), media_type=media, headers={
+            "Content-Disposition": f'attachment; filename="{name}"'})  # fmt: skip
 
     return app
 
 
 def _check_rom(body: PatientIn) -> None:
+    today = datetime.date.today()
+    if not datetime.date(1900, 1, 1) <= body.date_of_birth <= today:
+        raise HTTPException(422, f"date of birth: between 1900-01-01 and {today.isoformat()}")
     if body.hip_min_deg >= body.hip_max_deg or body.knee_min_deg >= body.knee_max_deg:
         raise HTTPException(422, "range of motion: the lower limit must be below the upper")
 

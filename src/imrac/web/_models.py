@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import Boolean, Float, ForeignKey, Integer, String, Text
+from sqlalchemy import Boolean, Float, ForeignKey, Index, Integer, String, Text
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 from ..store._schema import metadata
@@ -36,15 +36,21 @@ class Patient(Base):
     knee_max_deg: Mapped[float] = mapped_column(Float, default=120.0)
     notes: Mapped[str] = mapped_column(Text, default="")
     archived: Mapped[bool] = mapped_column(Boolean, default=False)
+    # The clinic's own identifiers: two patients may share a name, never a record number.
+    # Nullable only for records made before they existed (a store's older patients).
+    record_number: Mapped[str | None] = mapped_column(String(40), nullable=True)
+    date_of_birth: Mapped[str | None] = mapped_column(String(10), nullable=True)  # ISO date
+
+    __table_args__ = (Index("ix_patients_record_number", "record_number", unique=True),)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready record."""
         return {
             c: getattr(self, c)
             for c in (
-                "id", "name", "body_mass_kg", "thigh_length_m", "shank_length_m",
-                "hip_min_deg", "hip_max_deg", "knee_min_deg", "knee_max_deg", "notes",
-                "archived",
+                "id", "name", "record_number", "date_of_birth", "body_mass_kg",
+                "thigh_length_m", "shank_length_m", "hip_min_deg", "hip_max_deg",
+                "knee_min_deg", "knee_max_deg", "notes", "archived",
             )
         }  # fmt: skip
 
