@@ -10,6 +10,7 @@ own errors, no mock of the recorder.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import resource
@@ -256,3 +257,29 @@ def test_a_second_run_on_the_same_port_is_refused_before_it_disturbs_the_first(
         for f in (dev.stdout, dev.stderr):
             if f is not None:
                 f.close()
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS])
+def test_a_cache_that_cannot_be_written_is_one_line_not_a_traceback(
+    code: int, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Seen in a run whose numba cache index was stale under a file-size limit: numba's own
+    # save raised EFBIG out of the design step.  Whatever cache meets a full disk on the way
+    # (numba's, the design cache), the command says which file, in one line.
+    import argparse
+
+    from imrac.cli import EXIT_USAGE, _run
+
+    def command(_args: argparse.Namespace) -> int:
+        raise OSError(code, os.strerror(code), "/cache/index.nbi")
+
+    assert _run(argparse.Namespace(func=command)) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert err == f"imrac: error: cannot write /cache/index.nbi: {os.strerror(code)}\n"
+
+    # Any other OSError is not hidden behind that line.
+    def other(_args: argparse.Namespace) -> int:
+        raise OSError(errno.EIO, "I/O error")
+
+    with pytest.raises(OSError, match="I/O error"):
+        _run(argparse.Namespace(func=other))

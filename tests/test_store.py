@@ -358,3 +358,36 @@ def test_a_killed_run_keeps_all_but_the_last_100_ms(tmp_path: Path) -> None:
     assert len(rows) >= must_have, (
         f"{must_have - len(rows)} samples appended more than 100 ms before the kill are lost"
     )
+
+
+def test_a_writer_started_ahead_records_the_same_session(tmp_path: Path) -> None:
+    # The clinic's standby starts the writer before a session exists (its start-up is most
+    # of a session's); the session it then records is the same as with a writer of its own.
+    from imrac.store import SessionWriter
+
+    writer = SessionWriter()
+    db = str(tmp_path / "ahead.db")
+    rec = SessionRecorder(db, META, writer=writer)
+    assert writer.used and rec._proc is writer.proc  # that process, not a new one
+    rec.set_gain_names(GAIN_NAMES)
+    for k in range(N):
+        rec.append(_sample(k))
+    summary = rec.close("completed", {"samples": N})
+    assert summary.stored_samples == N and summary.error is None
+    data = load_session(db, rec.session_id)
+    assert data["rows"] == [_expected_row(k) for k in range(N)]
+    assert writer.proc.exitcode == 0
+    # A writer is for one session: given again, the recorder starts its own.
+    again = SessionRecorder(db, META, writer=writer)
+    assert again._proc is not writer.proc
+    again.close("completed", {})
+    # One nobody takes goes when dismissed, and a dead one is replaced.
+    unused = SessionWriter()
+    unused.dismiss()
+    assert not unused.proc.is_alive()
+    dead = SessionWriter()
+    dead.proc.kill()
+    dead.proc.join()
+    third = SessionRecorder(db, META, writer=dead)
+    third.append(_sample(0))
+    assert third.close("completed", {}).stored_samples == 1

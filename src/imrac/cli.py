@@ -9,6 +9,7 @@ written and nothing is simulated past the first error.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import sys
@@ -602,6 +603,17 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     except BrokenPipeError:  # pragma: no cover - e.g. `imrac plants | head`
         return 0
+    except OSError as exc:
+        if exc.errno not in _NO_ROOM:
+            raise
+        # A disk, quota or file-size limit reached by a cache on the way (numba's, the
+        # design cache's): one line naming the file, never a traceback.
+        where = f"{exc.filename}: " if exc.filename else ""
+        _say_error(f"cannot write {where}{exc.strerror or exc}")
+        return EXIT_USAGE
+
+
+_NO_ROOM = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS})
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -39,7 +39,7 @@ from ._schema import (
     sessions,
 )
 
-__all__ = ["RecordSummary", "SessionRecorder", "append_event"]
+__all__ = ["RecordSummary", "SessionRecorder", "SessionWriter", "append_event"]
 
 _N_FIXED = 2 + len(SAMPLE_COLUMNS) + 2  # k, t_s, the joint columns, faults, mcu_faults
 
@@ -79,14 +79,22 @@ _OK, _FAILED = 0, 1
 
 
 def _writer_main(
-    conn: Connection, ready: Any, db: str, session_id: int, commit_every_s: float,
+    conn: Connection, ready: Any, db: str | None, session_id: int, commit_every_s: float,
     shared: Any, back: Connection,
 ) -> None:  # fmt: skip
     """The writer process: commit what arrived every ``commit_every_s``, until told to stop
     or the parent is gone (then commit what arrived and exit).
 
     ``shared`` holds ``[failed, stored samples, outcome recorded]``; ``back`` carries the
-    first error's text to the parent."""
+    first error's text to the parent.  A writer started ahead of time (``db`` None: a
+    :class:`SessionWriter`) first waits for the session it records."""
+    if db is None:
+        try:
+            first = json.loads(conn.recv_bytes())
+        except (EOFError, OSError):
+            return  # dismissed unused
+        db, session_id = str(first["db"]), int(first["session_id"])
+        commit_every_s = float(first["commit_every_s"])
     engine = engine_for(db, create=False)
     ready.set()
     rows: list[dict[str, Any]] = []
@@ -206,6 +214,52 @@ def _remove_sqlite(path: str) -> None:
             os.unlink(path + suffix)
 
 
+class SessionWriter:
+    """A recorder's writer process, started ahead of time.
+
+    Starting the writer (a spawned interpreter importing the store) takes seconds on a busy
+    machine, which a session's start would wait for; a clinic's standby session process
+    (:mod:`imrac.web`) prepares one while it waits.  Give it to one
+    :class:`SessionRecorder`; :meth:`dismiss` one that was never used.
+    """
+
+    def __init__(self) -> None:
+        ctx = multiprocessing.get_context("spawn")  # never fork a process that has threads
+        here, there = ctx.Pipe(duplex=False)
+        back_here, back_there = ctx.Pipe(duplex=False)
+        self.ready = ctx.Event()
+        # [failed, stored samples, outcome recorded]: read by the loop without a system call.
+        self.shared = ctx.Array("q", 3, lock=False)
+        self.conn, self.back = there, back_here
+        self.proc = ctx.Process(
+            target=_writer_main,
+            args=(here, self.ready, None, -1, 0.0, self.shared, back_there),
+            name="imrac-recorder",
+        )
+        self.proc.start()
+        here.close()
+        back_there.close()
+        self.used = False
+
+    def _open(self, db: str, session_id: int, commit_every_s: float) -> None:
+        self.used = True
+        self.conn.send_bytes(json.dumps({"db": db, "session_id": session_id,
+                                         "commit_every_s": commit_every_s}).encode())  # fmt: skip
+
+    def dismiss(self) -> None:
+        """End a writer no recorder took (it exits when its pipe closes)."""
+        if self.used:
+            return
+        self.used = True
+        self.conn.close()
+        self.back.close()
+        # It may still be starting (it reads its pipe only then): it holds nothing yet.
+        self.proc.join(0.2)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join(5.0)
+
+
 class SessionRecorder:
     """Record one run into the session store.
 
@@ -227,6 +281,8 @@ class SessionRecorder:
         ``planned_duration_s``, ``trajectory``, ``patient_id``, ``settings`` (dict).
     commit_every_s : float
         Longest time between commits (what a killed process can lose).
+    writer : SessionWriter, optional
+        A writer process started ahead of time (else one is started here).
 
     Raises
     ------
@@ -246,7 +302,10 @@ class SessionRecorder:
     1
     """
 
-    def __init__(self, db: str, meta: dict[str, Any], commit_every_s: float = 0.025) -> None:
+    def __init__(
+        self, db: str, meta: dict[str, Any], commit_every_s: float = 0.025,
+        writer: SessionWriter | None = None,
+    ) -> None:  # fmt: skip
         self.db = db
         self._closed = True
         file = _sqlite_file(db)
@@ -270,32 +329,21 @@ class SessionRecorder:
             if self._created_file is not None:
                 _remove_sqlite(self._created_file)
             raise
-        ctx = multiprocessing.get_context("spawn")  # never fork a process that has threads
-        here, there = ctx.Pipe(duplex=False)
-        back_here, back_there = ctx.Pipe(duplex=False)
-        ready = ctx.Event()
-        self._conn = there
-        self._back = back_here
-        # [failed, stored samples, outcome recorded]: read by the loop without a system call.
-        self._shared = ctx.Array("q", 3, lock=False)
+        if writer is not None and not writer.used and writer.proc.is_alive():
+            try:
+                writer._open(db, self.session_id, float(commit_every_s))
+            except OSError:  # it died just now: start one as if none was given
+                writer = None
+        else:
+            writer = None
+        if writer is None:
+            writer = SessionWriter()
+            writer._open(db, self.session_id, float(commit_every_s))
+        self._conn, self._back, self._shared, self._proc = (
+            writer.conn, writer.back, writer.shared, writer.proc)  # fmt: skip
+        ready = writer.ready
         self._sent = 0
         self._error: str | None = None
-        self._proc = ctx.Process(
-            target=_writer_main,
-            args=(
-                here,
-                ready,
-                db,
-                self.session_id,
-                float(commit_every_s),
-                self._shared,
-                back_there,
-            ),
-            name="imrac-recorder",
-        )
-        self._proc.start()
-        here.close()
-        back_there.close()
         # Until the writer reads, the pipe holds ~0.2 s of samples; then the loop would block.
         if not ready.wait(timeout=60) or not self._proc.is_alive():
             self._proc.kill()

@@ -196,6 +196,13 @@ def _session_main(
     # Ctrl-C in the server's terminal reaches its whole process group: a standby leaves its
     # dismissal to the server.
     interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    writer = None
+    if warm:
+        # The recorder's writer process too, started now (its interpreter's start-up would
+        # otherwise be most of the session's); it waits for the session it records.
+        from ..store import SessionWriter
+
+        writer = SessionWriter()
     msg: Any = _warm_up(jobs) if warm else _PENDING
     ready.set()
     while msg is _PENDING:
@@ -204,17 +211,23 @@ def _session_main(
         except queue.Empty:
             pass
     if msg is None:
+        if writer is not None:
+            writer.dismiss()
         return
     with lock:
         in_session[0] = True
     signal.signal(signal.SIGINT, interrupt)
     settings, db = msg
-    _run_session(settings, db, stop, estop, paused, feed, done)
+    try:
+        _run_session(settings, db, stop, estop, paused, feed, done, writer)
+    finally:
+        if writer is not None:
+            writer.dismiss()  # if the session did not take it
 
 
 def _run_session(
     settings: dict[str, Any], db: str, stop: Any, estop: Any, paused: Any,
-    feed: Any, done: Any,
+    feed: Any, done: Any, writer: Any = None,
 ) -> None:  # fmt: skip
     """One session: build, open the device, record, run; report back on ``done``."""
     from ..hw.device import open_device
@@ -232,7 +245,7 @@ def _run_session(
             "planned_duration_s": settings["duration_s"], "trajectory": plan["description"],
             "patient_id": settings["patient_id"],
             "settings": {**settings, "initial_gains": plan["initial_gains"]},
-        })  # fmt: skip
+        }, writer=writer)  # fmt: skip
     except Exception as exc:
         done.put(("error", f"{type(exc).__name__}: {exc}"))
         return
