@@ -333,3 +333,49 @@ def test_physical_forward_inverse_forward_recovers_motor() -> None:
     )
     for name, value in MOTOR.__dict__.items():
         assert getattr(again, name) == pytest.approx(value, rel=1e-8), name
+
+
+def test_wearer_links_compose_de_leva_segments_with_the_exoskeleton() -> None:
+    # By hand for an 80 kg wearer, thigh 0.45 m, shank 0.43 m (de Leva 1996, male: thigh
+    # 14.16 % of the mass, CoM at 40.95 %, radius of gyration 32.9 %; shank 4.33 %, 44.59 %,
+    # 25.5 %), plus a 1.2 kg / 0.5 kg uniform link and a 1.5 kg actuator at the knee.
+    from imrac.plants import wearer_links
+
+    thigh, shank = wearer_links(80.0, 0.45, 0.43)
+    mh, lt = 0.1416 * 80, 0.45
+    parts = [(mh, 0.4095 * lt, mh * (0.329 * lt) ** 2), (1.2, lt / 2, 1.2 * lt**2 / 12),
+             (1.5, lt, 0.0)]  # fmt: skip
+    m = sum(p[0] for p in parts)
+    about_hip = sum(p[2] + p[0] * p[1] ** 2 for p in parts)
+    assert thigh.mass_kg == pytest.approx(m) and thigh.length_m == lt
+    assert thigh.com_m == pytest.approx(sum(p[0] * p[1] for p in parts) / m)
+    assert thigh.inertia_about_joint == pytest.approx(about_hip)
+    ms, ls = 0.0433 * 80, 0.43
+    assert shank.mass_kg == pytest.approx(ms + 0.5)
+    about_knee = ms * (0.255 * ls) ** 2 + ms * (0.4459 * ls) ** 2 + 0.5 * ls**2 / 3
+    assert shank.inertia_about_joint == pytest.approx(about_knee)
+    # The documented default wearer (60 kg, 0.42 m, 0.40 m) is default_links(), rounded.
+    for got, ref in zip(wearer_links(60.0, 0.42, 0.40), default_links(), strict=True):
+        assert got.mass_kg == pytest.approx(ref.mass_kg, abs=0.05)
+        assert got.com_m == pytest.approx(ref.com_m, abs=5e-4)
+        assert got.inertia_kgm2 == pytest.approx(ref.inertia_kgm2, abs=2e-3)
+    with pytest.raises(PlantError, match="body_mass_kg"):
+        wearer_links(-1.0, 0.4, 0.4)
+
+
+def test_body_models_give_the_identified_models_back_on_the_default_wearer() -> None:
+    from imrac.plants import PRESETS, body_models, wearer_links
+
+    same = body_models("amiri2023:hip", "amiri2023:knee", wearer_links(60.0, 0.42, 0.40))
+    for j in ("hip", "knee"):
+        ref = PRESETS[f"amiri2023:{j}"]
+        # default_links() is the same wearer rounded to 3 digits: the models agree to ~0.5 %.
+        np.testing.assert_allclose(same[j].den, ref.den, rtol=5e-3)
+        np.testing.assert_allclose(same[j].num, ref.num, rtol=5e-3)
+    # A taller, heavier patient: more inertia about both joints (lower b / a1), and a lower
+    # pendulum frequency of the shank (a4 / a1 = (R / L) Kg / J, the motor's R / L the same,
+    # Kg / J = g m c / (I + m c^2) falls as the shank gets longer).
+    big = body_models("amiri2023:hip", "amiri2023:knee", wearer_links(95.0, 0.47, 0.45))
+    for j in ("hip", "knee"):
+        assert big[j].b < same[j].b
+    assert big["knee"].a1 == same["knee"].a1 and big["knee"].a4 < same["knee"].a4

@@ -21,6 +21,7 @@ from ._leg import (
     LegParams,
     LegStepper,
     LockMode,
+    body_models,
     scale_leg,
     virtual_leg,
 )
@@ -33,6 +34,7 @@ from ._physical import (
     physical_from_joint_model,
     rom_link_terms,
     torque_channel,
+    wearer_links,
 )
 
 __all__ = [
@@ -58,6 +60,7 @@ __all__ = [
     "SensorState",
     "as_joint_model",
     "as_plant_batch",
+    "body_models",
     "default_links",
     "get_preset",
     "joint_model_from_physical",
@@ -69,4 +72,5 @@ __all__ = [
     "torque_channel",
     "virtual_leg",
     "voltage_to_pwm",
+    "wearer_links",
 ]

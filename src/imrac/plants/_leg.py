@@ -54,6 +54,7 @@ __all__ = [
     "LegParams",
     "LegStepper",
     "LockMode",
+    "body_models",
     "scale_leg",
     "virtual_leg",
 ]
@@ -655,6 +656,38 @@ def virtual_leg(
             )
         )
     return LegParams(thigh=thigh, shank=shank, hip_motor=motors[0], knee_motor=motors[1], g=g)
+
+
+def body_models(
+    hip_model: JointModel | str, knee_model: JointModel | str, links: tuple[LinkParams, LinkParams]
+) -> dict[str, JointModel]:
+    """The joint models of the same exoskeleton on another body.
+
+    The motors are those of :func:`virtual_leg` (the identified models on the default
+    wearer's links); the links are ``links`` (e.g. :func:`~imrac.plants._physical.wearer_links`
+    of a patient's record).  Each model is scaled to the identified model's ``a1``, so the
+    default wearer gets the identified models back.
+
+    Returns
+    -------
+    dict
+        ``{"hip": JointModel, "knee": JointModel}`` (voltage in V to joint angle in rad).
+
+    Examples
+    --------
+    >>> from imrac.plants._physical import wearer_links
+    >>> heavy = body_models("amiri2023:hip", "amiri2023:knee", wearer_links(95, 0.46, 0.44))
+    >>> light = body_models("amiri2023:hip", "amiri2023:knee", wearer_links(50, 0.40, 0.38))
+    >>> heavy["hip"].b < light["hip"].b  # more inertia: less acceleration per volt
+    True
+    """
+    hip, knee = as_joint_model(hip_model), as_joint_model(knee_model)
+    leg = dataclasses.replace(virtual_leg(hip, knee), thigh=links[0], shank=links[1])
+    return {
+        "hip": dataclasses.replace(leg.joint_model("hip", normalize_a1=hip.a1), name="body:hip"),
+        "knee": dataclasses.replace(leg.joint_model("knee", normalize_a1=knee.a1),
+                                    name="body:knee"),
+    }  # fmt: skip
 
 
 _LINK_FIELDS: tuple[str, ...] = ("mass_kg", "length_m", "com_m", "inertia_kgm2")

@@ -64,6 +64,7 @@ __all__ = [
     "physical_from_joint_model",
     "rom_link_terms",
     "torque_channel",
+    "wearer_links",
 ]
 
 JointName = Literal["hip", "knee"]
@@ -235,6 +236,66 @@ def default_links() -> tuple[LinkParams, LinkParams]:
     """
     thigh = LinkParams(mass_kg=11.2, length_m=0.42, com_m=0.209, inertia_kgm2=0.26)
     shank = LinkParams(mass_kg=3.1, length_m=0.40, com_m=0.182, inertia_kgm2=0.034)
+    return thigh, shank
+
+
+# de Leva (1996), male: (share of body mass, centre of mass from the proximal joint and
+# radius of gyration about it in the sagittal plane, both as shares of the segment length).
+_DE_LEVA_THIGH = (0.1416, 0.4095, 0.329)
+_DE_LEVA_SHANK = (0.0433, 0.4459, 0.255)
+# The papers' exoskeleton: uniform aluminium links and the knee actuator on the thigh.
+_EXO_THIGH_KG, _EXO_SHANK_KG, _KNEE_ACTUATOR_KG = 1.2, 0.5, 1.5
+
+
+def wearer_links(
+    body_mass_kg: float, thigh_length_m: float, shank_length_m: float
+) -> tuple[LinkParams, LinkParams]:
+    """(thigh, shank) links of the exoskeleton strapped to a wearer of this body.
+
+    The composition of :func:`default_links` (de Leva 1996 segments plus the exoskeleton's
+    links and knee actuator) for any body mass and segment lengths, unrounded: the links a
+    patient's record gives.
+
+    Parameters
+    ----------
+    body_mass_kg : float
+        The wearer's body mass, kg (> 0).
+    thigh_length_m, shank_length_m : float
+        Hip-to-knee and knee-to-ankle lengths, m (> 0); the exoskeleton's links are taken
+        to be as long.
+
+    Returns
+    -------
+    thigh, shank : LinkParams
+
+    Examples
+    --------
+    >>> thigh, shank = wearer_links(60.0, 0.42, 0.40)
+    >>> round(thigh.mass_kg, 1), round(shank.com_m, 3)  # default_links(), rounded
+    (11.2, 0.182)
+    """
+    m = _check_scalar("body_mass_kg", body_mass_kg)
+    lt = _check_scalar("thigh_length_m", thigh_length_m)
+    ls = _check_scalar("shank_length_m", shank_length_m)
+
+    def composite(parts: list[tuple[float, float, float]], length: float) -> LinkParams:
+        # parts: (mass, centre of mass, inertia about its own centre of mass)
+        mass = sum(p[0] for p in parts)
+        com = sum(p[0] * p[1] for p in parts) / mass
+        inertia = sum(p[2] + p[0] * (p[1] - com) ** 2 for p in parts)
+        return LinkParams(mass, length, com, inertia)
+
+    def segment(shares: tuple[float, float, float], length: float) -> tuple[float, float, float]:
+        mass_share, com_share, gyration_share = shares
+        mass = mass_share * m
+        return mass, com_share * length, mass * (gyration_share * length) ** 2
+
+    def rod(mass: float, length: float) -> tuple[float, float, float]:
+        return mass, length / 2, mass * length**2 / 12
+
+    thigh = composite([segment(_DE_LEVA_THIGH, lt), rod(_EXO_THIGH_KG, lt),
+                       (_KNEE_ACTUATOR_KG, lt, 0.0)], lt)  # fmt: skip
+    shank = composite([segment(_DE_LEVA_SHANK, ls), rod(_EXO_SHANK_KG, ls)], ls)
     return thigh, shank
 
 
