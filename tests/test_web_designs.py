@@ -117,3 +117,44 @@ def test_design_job_stores_a_design(physio: tuple[TestClient, str]) -> None:
     listed = c.get("/api/patients/1/designs").json()
     assert [d["name"] for d in listed] == ["for Ada"]
     assert listed[0]["provenance"]["seed"] == 3
+    # Designed for Ada's body (62 kg, thigh 0.44 m, shank 0.42 m), not the family's leg.
+    from imrac.experiments import models_digest
+    from imrac.plants import preset_family
+
+    made_for = listed[0]["provenance"]["body"]
+    assert made_for == {"patient_id": 1, "body_mass_kg": 62.0, "thigh_length_m": 0.44,
+                        "shank_length_m": 0.42, "family": "amiri2023"}  # fmt: skip
+    assert listed[0]["models_digest"] != models_digest(preset_family("amiri2023"))
+    assert listed[0]["compared"] is None  # the first one has nothing to compare with
+    # Applied to a session: the models in use are Ada's.
+    h = {"X-CSRF-Token": csrf}
+    r = c.post("/api/sessions", json={"patient_id": 1, "controller": "imrac", "duration_s": 0.2,
+                                      "design_id": listed[0]["id"]}, headers=h)  # fmt: skip
+    assert r.status_code == 201, r.text
+    deadline = time.monotonic() + 120
+    while c.get("/api/sessions/live").json()["running"]:
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    assert c.get("/api/sessions/live").json()["outcome"] == "completed"
+    # A second design is compared with the first, gain by gain.
+    up = c.post(
+        "/api/patients/1/designs/upload",
+        json={
+            "controller": json.loads(c.get(f"/api/designs/{listed[0]['id']}/file").text),
+            "name": "copy",
+        },
+        headers=h,
+    )
+    assert up.status_code == 201, up.text
+    two = c.get("/api/patients/1/designs").json()
+    cmp = two[1]["compared"]
+    assert cmp["previous_id"] == listed[0]["id"] and cmp["same_law"] is True
+    assert all(v == 0.0 for j in cmp["joints"].values() for v in j["gains"].values())
+    # Once the record changes (a new body mass), the design no longer fits the body.
+    record = c.get("/api/patients/1").json()
+    edited = {k: v for k, v in record.items() if k not in ("id", "archived")}
+    assert c.put("/api/patients/1", json={**edited, "body_mass_kg": 80.0},
+                 headers=h).status_code == 200  # fmt: skip
+    r = c.post("/api/sessions", json={"patient_id": 1, "controller": "imrac", "duration_s": 0.2,
+                                      "design_id": listed[0]["id"]}, headers=h)  # fmt: skip
+    assert r.status_code == 422 and "record has changed" in r.json()["detail"], r.text

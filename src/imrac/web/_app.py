@@ -147,6 +147,7 @@ def design_summary(d: Design) -> dict[str, Any]:
             "imrac_version": prov.get("imrac_version"), "objective": prov.get("objective"),
             "adaptation_c": rates.get("chosen_c"),
             "adaptation_helps": rates.get("adaptation_helps"),
+            "body": prov.get("body"),
         },
     }  # fmt: skip
 
@@ -405,7 +406,12 @@ def create_app(
     def designs(patient_id: Id, auth: Auth, s: DB) -> list[dict[str, Any]]:
         visible_patient(s, auth[0], patient_id)
         q = select(Design).where(Design.patient_id == patient_id).order_by(Design.id)
-        return [design_summary(d) for d in s.scalars(q)]
+        out: list[dict[str, Any]] = []
+        for d in s.scalars(q):
+            row = design_summary(d)
+            row["compared"] = compare_designs(row, out[-1]) if out else None
+            out.append(row)
+        return out
 
     @app.get("/api/designs/{design_id}/file")
     def design_file(design_id: Id, auth: Auth, s: DB) -> Response:
@@ -438,14 +444,16 @@ def create_app(
 
     @app.post("/api/patients/{patient_id}/designs", status_code=202)
     def start_design(patient_id: Id, body: DesignIn, user: Mutating, s: DB) -> dict[str, Any]:
-        """Design IMRAC for this patient's session settings (a background job)."""
+        """Design IMRAC for this patient (a background job with progress): the family's
+        exoskeleton on this patient's body (:func:`patient_models`), at the session's walk."""
         physio(user)
-        visible_patient(s, user, patient_id)
+        p = visible_patient(s, user, patient_id)
         from .. import __version__
         from ..experiments import DesignSettings, GaitExperiment, design_controller, design_settings
 
+        models, body_record = patient_models(p, body.family)
         cfg = GaitExperiment(family=body.family, dt=1.0 / rate_hz, stride_s=body.stride_s,
-                             amplitude=body.amplitude_pct / 100.0)  # fmt: skip
+                             amplitude=body.amplitude_pct / 100.0, models=models)  # fmt: skip
         settings: DesignSettings = dataclasses.replace(
             design_settings(cfg), method=body.method, seed=body.seed
         )
@@ -454,8 +462,9 @@ def create_app(
             def progress(msg: str) -> None:
                 job["message"] = msg
 
-            spec = design_controller(cfg.joint_models(), settings, version=__version__,
+            spec = design_controller(models, settings, version=__version__,
                                      progress=progress).spec  # fmt: skip
+            spec = dataclasses.replace(spec, provenance={**spec.provenance, "body": body_record})
             with make_session() as s2:
                 return store_design(s2, patient_id, spec, body.name)
 
@@ -799,6 +808,42 @@ def create_app(
     return app
 
 
+def patient_models(p: Patient, family: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The family's exoskeleton on this patient's body (:func:`imrac.plants.body_models` of
+    :func:`imrac.plants.wearer_links`), and the record of the body it was made for."""
+    from ..plants import body_models, preset_family, wearer_links
+
+    fam = preset_family(family)
+    links = wearer_links(p.body_mass_kg, p.thigh_length_m, p.shank_length_m)
+    record = {"patient_id": p.id, "body_mass_kg": p.body_mass_kg, "family": family,
+              "thigh_length_m": p.thigh_length_m, "shank_length_m": p.shank_length_m}  # fmt: skip
+    return body_models(fam["hip"], fam["knee"], links), record
+
+
+def compare_designs(new: dict[str, Any], old: dict[str, Any]) -> dict[str, Any]:
+    """How design ``new`` differs from the one before it (``old``), as the page shows it:
+    each gain's relative change and the change of pole radius and margins, per joint."""
+
+    def rel(a: Any, b: Any) -> float | None:
+        if a is None or b is None or b == 0:
+            return None
+        return round((float(a) - float(b)) / abs(float(b)), 4)
+
+    def diff(a: Any, b: Any) -> float | None:
+        return None if a is None or b is None else round(float(a) - float(b), 6)
+
+    joints = {}
+    for j, nj in new["joints"].items():
+        oj = old["joints"].get(j, {})
+        joints[j] = {
+            "gains": {g: rel(v, oj.get("gains", {}).get(g)) for g, v in nj["gains"].items()},
+            "pole_radius": diff(nj.get("pole_radius"), oj.get("pole_radius")),
+            "gain_margin_db": diff(nj.get("gain_margin_db"), oj.get("gain_margin_db")),
+            "phase_margin_deg": diff(nj.get("phase_margin_deg"), oj.get("phase_margin_deg")),
+        }  # fmt: skip
+    return {"previous_id": old["id"], "same_law": new["law"] == old["law"], "joints": joints}
+
+
 def _check_rom(body: PatientIn) -> None:
     today = datetime.date.today()
     if not datetime.date(1900, 1, 1) <= body.date_of_birth <= today:
@@ -825,6 +870,18 @@ def _session_settings(body: SessionIn, p: Patient, rate_hz: float,
     }  # fmt: skip
     if design is not None:
         settings["controller_spec"] = design
+        made_for = (design.get("provenance") or {}).get("body")
+        if made_for is not None:
+            # Made for this patient's body: the models in use are that body's, as the record
+            # gives it now (a record edited since, e.g. a new body mass, needs a new design).
+            from ..experiments import models_digest
+
+            models, _record = patient_models(p, body.family)
+            if models_digest(models) != design.get("models_digest"):
+                raise HTTPException(422, "this design was made for the patient's body as it "
+                                    "was recorded then; the record has changed since: design "
+                                    "again")  # fmt: skip
+            settings["models"] = {j: [m.b, m.a1, m.a2, m.a3, m.a4] for j, m in models.items()}
     elif body.controller in ("imrac", "pd"):
         # The designed IMRAC for the family's models at this rate and amplitude, from the
         # design cache (designed once, here, not in the loop process): the loop process gets

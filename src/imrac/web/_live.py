@@ -77,6 +77,7 @@ def build_plan(settings: dict[str, Any]) -> dict[str, Any]:
         plan_session,
         robust_options,
     )
+    from ..plants import JointModel
     from ..runtime.safety import SafetyConfig
     from ..trajectories import RangeOfMotion
 
@@ -87,10 +88,16 @@ def build_plan(settings: dict[str, Any]) -> dict[str, Any]:
     design = None
     if settings.get("controller_spec") is not None:
         design = ControllerSpec.from_dict(settings["controller_spec"])
+    # The patient's own models (a design made for their body), else the family's.
+    models = {
+        j: JointModel(float(c[0]), float(c[1]), float(c[2]), float(c[3]), float(c[4]),
+                      name=f"body:{j}")
+        for j, c in settings.get("models", {}).items()
+    }  # fmt: skip
     cfg = GaitExperiment(
         family=settings["family"], controllers=(settings["controller"],), dt=dt,
         stride_s=settings["stride_s"], amplitude=amp, duration_s=settings["duration_s"],
-        options=robust_options(settings["family"]), design=design,
+        options=robust_options(settings["family"]), design=design, models=models or None,
     )  # fmt: skip
     spec = controller_spec(cfg, settings["controller"])
     plan = plan_session(spec, Exercise(
