@@ -8,15 +8,12 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._choices import CONTROLLER_GAINS as CONTROLLER_GAINS
 from ._pid import PD, PID, ControllerError
 
 __all__ = ["CONTROLLER_GAINS", "make_controller", "parse_gains"]
 
-# Canonical gain names per controller, and the spellings accepted for them.
-CONTROLLER_GAINS: Mapping[str, tuple[str, ...]] = {
-    "pd": ("K", "Lambda"),
-    "pid": ("Kp", "Ki", "Kd"),
-}
+# Canonical gain names per controller: CONTROLLER_GAINS; the spellings accepted for them.
 _ALIASES = {
     "k": "K",
     "lambda": "Lambda",

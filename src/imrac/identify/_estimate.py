@@ -27,6 +27,7 @@ import scipy.optimize
 import scipy.signal
 from numpy.typing import NDArray
 
+from .._choices import IDENTIFY_METHODS as IDENTIFY_METHODS
 from ..metrics._json import json_value
 from ..plants._joint import JointModel
 from ..sim._open_loop import simulate_open_loop
@@ -45,7 +46,6 @@ __all__ = [
     "identify",
 ]
 
-IDENTIFY_METHODS: tuple[str, ...] = ("oe", "arx", "ga", "pso", "de")
 MAX_LAG = 25
 
 

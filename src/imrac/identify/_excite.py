@@ -13,13 +13,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._choices import EXCITATION_SIGNALS as EXCITATION_SIGNALS
 from ._data import MAX_SAMPLES, IdentificationError
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["EXCITATION_SIGNALS", "ExcitationPlayer", "excitation_signal"]
-
-EXCITATION_SIGNALS: tuple[str, ...] = ("prbs", "chirp", "steps")
 
 
 def excitation_signal(

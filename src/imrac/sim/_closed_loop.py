@@ -8,11 +8,11 @@ step response (up to round-off), not an approximation of it.
 
 from __future__ import annotations
 
-from typing import Literal
-
 import numpy as np
 from numpy.typing import NDArray
 
+from .._choices import CRITERIA as CRITERIA
+from .._choices import Criterion as Criterion
 from ..control._pid import LinearController
 from ..metrics._step import trapezoid_weights
 from ..plants._batch import PlantBatch, as_plant_batch
@@ -20,11 +20,8 @@ from ..stability._poles import poles as poly_roots
 from ._lti import lifted_step_outputs, poly_add, poly_mul, tf_realisation, zoh
 
 FloatArray = NDArray[np.float64]
-Criterion = Literal["itae", "iae", "ise", "itse"]
 
 __all__ = ["CRITERIA", "ClosedLoop", "SimulationError", "closed_loop", "sample_times", "step_costs"]
-
-CRITERIA: tuple[Criterion, ...] = ("itae", "iae", "ise", "itse")
 
 
 class SimulationError(ValueError):

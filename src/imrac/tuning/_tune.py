@@ -5,19 +5,19 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .._choices import METHODS as METHODS
+from .._choices import Method as Method
 from ..sim._closed_loop import Criterion
 from ._objective import Bounds, ControllerKind, StepObjective, TuningError, default_bounds
 from ._optimise import GAOptions, PSOOptions, differential_evolution, ga, pso
 from ._zn import relay_autotune, ultimate_gain_search, zn_pd_gains, zn_pid_gains
 
 FloatArray = NDArray[np.float64]
-Method = Literal["zn", "relay", "ga", "pso", "de"]
-METHODS: tuple[Method, ...] = ("zn", "relay", "ga", "pso", "de")
 
 __all__ = ["METHODS", "TuningResult", "tune"]
 

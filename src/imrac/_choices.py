@@ -1,0 +1,38 @@
+"""Names the command line offers as choices, importable without numpy (``imrac --help``).
+
+Each is defined here once and re-exported where it belongs
+(:data:`imrac.control.CONTROLLER_GAINS`, :data:`imrac.tuning.METHODS`,
+:data:`imrac.sim.CRITERIA`, :data:`imrac.identify.IDENTIFY_METHODS`,
+:data:`imrac.identify.EXCITATION_SIGNALS`): building the argument parser must not load the
+numerics that use them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Literal
+
+__all__ = [
+    "CONTROLLER_GAINS",
+    "CRITERIA",
+    "EXCITATION_SIGNALS",
+    "IDENTIFY_METHODS",
+    "METHODS",
+    "Criterion",
+    "Method",
+]
+
+# Canonical gain names per controller (the spellings accepted: imrac.control._factory).
+CONTROLLER_GAINS: Mapping[str, tuple[str, ...]] = {
+    "pd": ("K", "Lambda"),
+    "pid": ("Kp", "Ki", "Kd"),
+}
+
+Criterion = Literal["itae", "iae", "ise", "itse"]
+CRITERIA: tuple[Criterion, ...] = ("itae", "iae", "ise", "itse")
+
+Method = Literal["zn", "relay", "ga", "pso", "de"]
+METHODS: tuple[Method, ...] = ("zn", "relay", "ga", "pso", "de")
+
+IDENTIFY_METHODS: tuple[str, ...] = ("oe", "arx", "ga", "pso", "de")
+EXCITATION_SIGNALS: tuple[str, ...] = ("prbs", "chirp", "steps")
