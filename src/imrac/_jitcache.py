@@ -4,7 +4,8 @@ numba (``cache=True``) stamps a cached function with the contents of *its own* s
 only.  Our loops (``sim/_compiled.py``, ``sim/_stats.py``) compile the controller kernels
 (``control/_kernels.py``) into their machine code, so editing or upgrading the kernels without
 touching the loops' files left the old kernels running from the cache — silently wrong
-results, seen once as an order-dependent test failure.  On import, :func:`purge_stale_caches`
+results, seen once as an order-dependent test failure.  Before the first kernel module is
+imported (:mod:`imrac._numba`, where every kernel takes ``njit``), :func:`purge_stale_caches`
 hashes every module of the package that uses numba and compares the digest with a stamp kept
 *per cache location*; where it differs, that location's imrac cache files (``*.nbi``/``*.nbc``)
 are deleted so numba compiles afresh, and the stamp is renewed.  The cost is one read of those

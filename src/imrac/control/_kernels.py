@@ -24,8 +24,9 @@ has_lower, has_upper, lower(n_gains), upper(n_gains), g0(n_gains)]`` — see
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
+
+from .._numba import njit
 
 FloatArray = NDArray[np.float64]
 

@@ -14,9 +14,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from .._numba import njit
 from ..control._kernels import MIT2019_CODE, MIT2023_CODE, controller_step
 from ..plants._chain import ActuatorChain, SensorChain
 from ..plants._leg_kernel import leg_rk4

@@ -9,9 +9,9 @@ candidate models per call.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from .._numba import njit
 from ._lti import tf_realisation, zoh
 
 FloatArray = NDArray[np.float64]

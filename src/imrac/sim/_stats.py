@@ -15,9 +15,9 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from .._numba import njit
 from ..control._kernels import controller_step
 from ..plants._chain import ActuatorChain, SensorChain
 from ..plants._leg import LegModel
