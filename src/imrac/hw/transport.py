@@ -13,9 +13,10 @@ import select
 import socket
 import time
 from collections.abc import Callable
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
-from .virtual import VirtualExoskeleton
+if TYPE_CHECKING:  # numpy: not for the relay, which needs this module (standard library only)
+    from .virtual import VirtualExoskeleton
 
 __all__ = [
     "DEFAULT_BAUD",
@@ -235,7 +236,11 @@ class VirtualTransport:
         exo: VirtualExoskeleton | None = None,
         clock: Callable[[], float] | None = None,
     ) -> None:
-        self.exo = exo if exo is not None else VirtualExoskeleton()
+        if exo is None:
+            from .virtual import VirtualExoskeleton
+
+            exo = VirtualExoskeleton()
+        self.exo = exo
         self._clock = clock
         self._t0 = clock() if clock is not None else 0.0
         self._closed = False
