@@ -4,6 +4,10 @@
 
 Bad input ends with one line on stderr naming what is wrong and exit status 2; nothing is
 written and nothing is simulated past the first error.
+
+Building the parser imports no numerics (numpy, scipy, numba, the web stack): each command
+imports what it runs, so ``imrac --help`` is immediate and ``imrac relay`` runs where only the
+standard library and pyserial are installed (a Raspberry Pi).
 """
 
 from __future__ import annotations
@@ -16,12 +20,10 @@ import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
-import numpy as np
-
+from ._choices import CONTROLLER_GAINS, CRITERIA, METHODS
 from ._outputs import OutputError, check_output_dir, check_output_file
-from .adaptive import AdaptiveError
 from .cli_args import number_arg, seed_arg
 from .cli_campaign import CampaignUsageError, add_campaign_parser
 from .cli_design import DesignUsageError, add_design_parser
@@ -29,22 +31,11 @@ from .cli_experiment import ExperimentUsageError, add_experiment_parser
 from .cli_identify import IdentifyUsageError, add_identify_parsers
 from .cli_runtime import RuntimeUsageError, add_runtime_parsers
 from .cli_web import WebUsageError, add_web_parsers
-from .control import CONTROLLER_GAINS, ControllerError, make_controller, parse_gains
-from .experiments import ExperimentError, SpecError
-from .metrics._json import json_value
-from .plants import (
-    PRESET_SOURCES,
-    PRESETS,
-    ActuatorChain,
-    JointModel,
-    PlantError,
-    SensorChain,
-    get_preset,
-)
-from .sim import CRITERIA, MAX_PROBED_DELAY, SimulationError, StepResponse, step_response
-from .trajectories import TrajectoryError
-from .tuning import METHODS, Bounds, GAOptions, PSOOptions, TuningError, tune
-from .tuning._paper import PAPER_GAINS
+
+if TYPE_CHECKING:
+    from .plants import ActuatorChain, JointModel, SensorChain
+    from .sim import StepResponse
+    from .tuning import Bounds
 
 EXIT_USAGE = 2
 # 10 million samples = 80 MB per response: far beyond any joint step (10 s at 1 ms is 10,001).
@@ -100,6 +91,8 @@ def read_small_text(path_text: str, what: str, limit: int = MAX_MODEL_FILE_BYTES
 
 def load_model_file(path_text: str) -> JointModel:
     """A third-order model saved by ``imrac identify --save`` (JSON with ``b`` and ``a``)."""
+    from .plants import JointModel, PlantError
+
     path = Path(path_text)
     try:
         text = read_small_text(path_text, "model file")
@@ -132,6 +125,8 @@ def load_model_file(path_text: str) -> JointModel:
 
 def parse_plant(text: str) -> JointModel:
     """A preset name, five coefficients ``b,a1,a2,a3,a4``, or ``file:model.json``."""
+    from .plants import PRESETS, JointModel, PlantError, get_preset
+
     if text in PRESETS:
         return get_preset(text)
     if text.startswith("file:"):
@@ -152,6 +147,8 @@ def parse_plant(text: str) -> JointModel:
 
 
 def _poles_list(resp: StepResponse, i: int) -> list[list[float]]:
+    import numpy as np
+
     # NaN marks a root cancelled between numerator and denominator (not a pole).
     return [[float(p.real), float(p.imag)] for p in resp.poles[i] if np.isfinite(p)]
 
@@ -169,6 +166,9 @@ def _step_record(resp: StepResponse, i: int = 0) -> dict[str, Any]:
 
 
 def _cmd_plants(args: argparse.Namespace) -> int:
+    from .metrics._json import json_value
+    from .plants import PRESET_SOURCES, PRESETS
+
     records = []
     for name, model in PRESETS.items():
         d = model.to_dict()
@@ -191,6 +191,8 @@ def _fmt_complex(p: complex) -> str:
 
 
 def _chains(args: argparse.Namespace) -> tuple[ActuatorChain, SensorChain]:
+    from .plants import ActuatorChain, SensorChain
+
     v_max = None if args.no_saturation else args.v_max
     bits = None if (args.pwm_bits == 0 or v_max is None) else args.pwm_bits
     act = ActuatorChain(v_max=v_max, pwm_bits=bits)
@@ -203,6 +205,12 @@ def _chains(args: argparse.Namespace) -> tuple[ActuatorChain, SensorChain]:
 
 
 def _cmd_step(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .control import make_controller, parse_gains
+    from .metrics._json import json_value
+    from .sim import MAX_PROBED_DELAY, SimulationError, step_response
+
     plant = parse_plant(args.plant)
     gains = parse_gains(args.gains)
     if args.t_end <= 0:
@@ -298,6 +306,10 @@ def _print_step_table(records: Sequence[dict[str, Any]]) -> None:
 
 def parse_bounds(text: str, names: Sequence[str]) -> Bounds:
     """``"K=0:10,Lambda=0:25"`` -> :class:`Bounds` (every gain of the controller, once)."""
+    import numpy as np
+
+    from .tuning import Bounds
+
     spans: dict[str, tuple[float, float]] = {}
     for item in filter(None, (p.strip() for p in text.split(","))):
         key, sep, rng = item.partition("=")
@@ -330,6 +342,14 @@ def parse_bounds(text: str, names: Sequence[str]) -> Bounds:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .control import make_controller
+    from .metrics._json import json_value
+    from .plants import ActuatorChain
+    from .sim import step_response
+    from .tuning import GAOptions, PSOOptions, TuningError, tune
+
     plant = parse_plant(args.plant)
     names = CONTROLLER_GAINS[args.controller]
     if args.t_end <= 0 or args.dt <= 0:
@@ -412,6 +432,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from .control import make_controller
+    from .plants import get_preset
+    from .sim import step_response
+    from .tuning._paper import PAPER_GAINS
+
     out = check_output_dir(args.out, "--out")
     print("Preset joint models (coefficients as printed in the papers)\n")
     _cmd_plants(argparse.Namespace(json=False))
@@ -442,6 +467,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .metrics._json import json_value
     from .reproduce import ReproduceError, main_summary, reproduce
 
     check_output_dir(args.out, "--out")
@@ -574,43 +600,72 @@ def _say_error(message: str) -> None:
     print(f"imrac: error: {text}", file=sys.stderr)
 
 
+# Errors of bad input raised by the numerics, by where they are defined.  They are looked up
+# when an error is caught, among the modules already imported: an exception can only come
+# from a module that was loaded, and a command that never loads numpy (``imrac relay`` on a
+# Raspberry Pi) must not import it to report its own error.
+_NUMERIC_ERRORS = (
+    ("imrac.plants", "PlantError"),
+    ("imrac.control", "ControllerError"),
+    ("imrac.sim", "SimulationError"),
+    ("imrac.tuning", "TuningError"),
+    ("imrac.experiments", "SpecError"),
+    ("imrac.experiments", "ExperimentError"),
+    ("imrac.trajectories", "TrajectoryError"),
+    ("imrac.adaptive", "AdaptiveError"),
+)
+
+
+def _usage_errors() -> tuple[type[BaseException], ...]:
+    """The exception classes reported as one line and exit status 2."""
+    found: list[type[BaseException]] = [
+        UsageError, OutputError, ExperimentUsageError, DesignUsageError, RuntimeUsageError,
+        IdentifyUsageError, CampaignUsageError, WebUsageError,
+    ]  # fmt: skip
+    for module, name in _NUMERIC_ERRORS:
+        cls = getattr(sys.modules.get(module), name, None)
+        if isinstance(cls, type) and issubclass(cls, BaseException):
+            found.append(cls)
+    return tuple(found)
+
+
+def _numeric_failures() -> tuple[type[BaseException], ...]:
+    """Finite but absurd numbers reaching the arithmetic (numpy's only if it was loaded)."""
+    found: list[type[BaseException]] = [OverflowError, FloatingPointError, MemoryError]
+    np = sys.modules.get("numpy")
+    if np is not None:
+        found.append(np.linalg.LinAlgError)
+    return tuple(found)
+
+
 def _run(args: argparse.Namespace) -> int:
     try:
         return int(args.func(args))
-    except (
-        UsageError,
-        OutputError,
-        PlantError,
-        ControllerError,
-        SimulationError,
-        TuningError,
-        ExperimentUsageError,
-        DesignUsageError,
-        SpecError,
-        RuntimeUsageError,
-        IdentifyUsageError,
-        CampaignUsageError,
-        WebUsageError,
-        ExperimentError,
-        TrajectoryError,
-        AdaptiveError,
-    ) as exc:
+    except Exception as exc:
+        status = _reported(exc)
+        if status is None:
+            raise
+        return status
+
+
+def _reported(exc: Exception) -> int | None:
+    """Report ``exc`` as one line and return the exit status; None: not ours to report."""
+    if isinstance(exc, _usage_errors()):
         _say_error(str(exc))
         return EXIT_USAGE
-    except (np.linalg.LinAlgError, OverflowError, FloatingPointError, MemoryError) as exc:
+    if isinstance(exc, _numeric_failures()):
         # Finite but absurd numbers (e.g. a coefficient of 1e300) reach the linear algebra.
         _say_error(f"cannot simulate these values: {exc}")
         return EXIT_USAGE
-    except BrokenPipeError:  # pragma: no cover - e.g. `imrac plants | head`
+    if isinstance(exc, BrokenPipeError):  # pragma: no cover - e.g. `imrac plants | head`
         return 0
-    except OSError as exc:
-        if exc.errno not in _NO_ROOM:
-            raise
+    if isinstance(exc, OSError) and exc.errno in _NO_ROOM:
         # A disk, quota or file-size limit reached by a cache on the way (numba's, the
         # design cache's): one line naming the file, never a traceback.
         where = f"{exc.filename}: " if exc.filename else ""
         _say_error(f"cannot write {where}{exc.strerror or exc}")
         return EXIT_USAGE
+    return None
 
 
 _NO_ROOM = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS})

@@ -10,7 +10,6 @@ from typing import Any
 
 from ._outputs import check_output_dir
 from .cli_args import number_arg, seed_arg
-from .metrics._json import json_value
 
 __all__ = ["CampaignUsageError", "add_campaign_parser"]
 
@@ -23,6 +22,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from .campaign import CampaignError, CampaignSpec, run_campaign
     from .experiments import ExperimentError, parse_controllers
     from .experiments._gait import ADAPTIVE
+    from .metrics._json import json_value
 
     try:
         controllers = parse_controllers(args.controllers)

@@ -15,21 +15,14 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ._outputs import atomic_write_text, check_output_file
 from .cli_args import number_arg, seed_arg
-from .experiments import (
-    ControllerSpec,
-    DesignSettings,
-    GaitExperiment,
-    SpecError,
-    design_controller,
-    design_settings,
-    models_digest,
-)
-from .metrics._json import json_value
-from .plants import JointModel, preset_family
+
+if TYPE_CHECKING:
+    from .experiments import ControllerSpec, DesignSettings, GaitExperiment
+    from .plants import JointModel
 
 __all__ = ["DesignUsageError", "add_design_parser", "cached_design", "load_controller_file",
            "with_design"]  # fmt: skip
@@ -49,6 +42,8 @@ def load_controller_file(path: str, models: dict[str, JointModel] | None = None,
                          rate_hz: float | None = None) -> ControllerSpec:  # fmt: skip
     """Read and validate a controller file; with ``models``/``rate_hz``, refuse a file made
     for other models or another rate."""
+    from .experiments import ControllerSpec, SpecError
+
     p = Path(path)
     if not p.is_file():
         raise DesignUsageError(f"--controller-file {path}: not a readable file")
@@ -89,6 +84,7 @@ def cached_design(models: dict[str, JointModel], settings: DesignSettings,
     """The design for ``models`` and ``settings``: from the cache, or computed and stored
     (an unwritable cache only costs the time of designing again)."""
     from . import __version__
+    from .experiments import ControllerSpec, SpecError, design_controller, models_digest
 
     key = hashlib.sha256(
         f"{models_digest(models)}|{settings!r}|{__version__}".encode()
@@ -116,6 +112,8 @@ def with_design(cfg: GaitExperiment, controller_file: str | None, quiet: bool = 
                 ) -> GaitExperiment:  # fmt: skip
     """``cfg`` with its ``design`` set when a controller needs one (``imrac``, ``pd``): the
     controller file (checked against the models and rate) or the cached design."""
+    from .experiments import design_settings
+
     if controller_file is not None:
         spec = load_controller_file(controller_file, cfg.joint_models(), 1.0 / cfg.dt)
         return dataclasses.replace(cfg, design=spec)
@@ -158,6 +156,7 @@ def add_design_parser(sub: Any) -> None:
 
 def _models(args: argparse.Namespace) -> dict[str, JointModel]:
     from .cli_experiment import ExperimentUsageError, joint_model_args
+    from .plants import preset_family
 
     models = dict(preset_family(args.plant))
     try:
@@ -168,6 +167,15 @@ def _models(args: argparse.Namespace) -> dict[str, JointModel]:
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
+    from .experiments import (
+        DesignSettings,
+        GaitExperiment,
+        SpecError,
+        design_controller,
+        models_digest,
+    )
+    from .metrics._json import json_value
+
     if not 0 <= args.encoder_cpr <= 2**24:
         raise DesignUsageError(f"--encoder-cpr must be in [0, 16777216], got {args.encoder_cpr}")
     out = check_output_file(args.out, "--out")

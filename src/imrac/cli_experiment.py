@@ -9,14 +9,13 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ._outputs import check_output_dir
-from .adaptive import AdaptiveError
 from .cli_args import number_arg, seed_arg
-from .experiments import GaitExperiment, GaitResult, parse_controllers, run_gait_experiment
-from .metrics._json import json_value
-from .trajectories import TrajectoryError, load_trajectory_csv, read_trajectory_text
+
+if TYPE_CHECKING:
+    from .experiments import GaitExperiment, GaitResult
 
 __all__ = ["add_experiment_parser", "write_gait_outputs"]
 
@@ -131,6 +130,9 @@ def _refuse_unused(args: argparse.Namespace, controllers: tuple[str, ...]) -> No
 
 
 def build_config(args: argparse.Namespace) -> GaitExperiment:
+    from .experiments import GaitExperiment, parse_controllers
+    from .trajectories import load_trajectory_csv, read_trajectory_text
+
     """Validated settings from the command line (raises on bad input, before any work)."""
     if not (math.isfinite(args.amplitude) and 0 <= args.amplitude <= 1.5):
         raise ExperimentUsageError(f"--amplitude must be in [0, 1.5], got {args.amplitude}")
@@ -184,6 +186,11 @@ def write_gait_outputs(result: GaitResult, out: Path) -> list[Path]:
 
 
 def run_from_args(args: argparse.Namespace) -> int:
+    from .adaptive import AdaptiveError
+    from .experiments import run_gait_experiment
+    from .metrics._json import json_value
+    from .trajectories import TrajectoryError
+
     """The ``experiment gait`` command."""
     if args.out is not None:
         out = check_output_dir(args.out, "--out")

@@ -8,12 +8,10 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from ._choices import EXCITATION_SIGNALS, IDENTIFY_METHODS
 from ._outputs import atomic_write_text, check_output_file
 from .cli_args import number_arg, seed_arg
 from .cli_runtime import stop_signals
-from .metrics._json import json_value
 
 __all__ = ["IdentifyUsageError", "add_identify_parsers"]
 
@@ -31,6 +29,8 @@ class IdentifyUsageError(Exception):
 
 
 def _load_data(args: argparse.Namespace) -> Any:
+    import numpy as np
+
     from .identify import IdentificationData, IdentificationError, read_identification_csv
 
     path = Path(args.data)
@@ -114,7 +114,10 @@ def _check_out(flag: str, value: str | None, suffix: str) -> Path | None:
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from .identify import IdentificationError, ModelStructure, identify
+    from .metrics._json import json_value
 
     plot = _check_out("--plot", args.plot, ".png")
     save = _check_out("--save", args.save, ".json")
@@ -176,11 +179,14 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _cmd_excite(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from .hw.device import DeviceSpecError, open_device, parse_device_spec
     from .hw.protocol import JOINTS
     from .hw.transport import LinkError
     from .identify import IdentificationError
     from .identify._excite import ExcitationPlayer, excitation_signal
+    from .metrics._json import json_value
     from .runtime.clock import probe_device_clock
     from .runtime.loop import ClockError, LoopConfig, run_realtime
     from .runtime.safety import SafetyConfig, SafetyLayer
@@ -328,8 +334,6 @@ def _cmd_excite(args: argparse.Namespace) -> int:
 
 def add_identify_parsers(sub: Any) -> None:
     """Register ``identify`` and ``excite``."""
-    from .identify import EXCITATION_SIGNALS, IDENTIFY_METHODS
-
     p = sub.add_parser("identify", help="identify b/(a1 s^3+...+a4) from voltage and angle")
     p.add_argument("--data", required=True, help="CSV (t_s,voltage_v,angle_rad|deg) or session DB")
     p.add_argument("--session", type=_session_id, help="session id when --data is a session store")

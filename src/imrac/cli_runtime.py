@@ -21,7 +21,6 @@ from types import FrameType
 from typing import Any
 
 from .cli_args import int_arg, number_arg, record_id, seed_arg
-from .metrics._json import json_value
 
 __all__ = ["EXIT_FAULT", "RuntimeUsageError", "add_runtime_parsers"]
 
@@ -280,6 +279,7 @@ RECORD_MARGIN_BYTES = 4_000_000
 def _cmd_run(args: argparse.Namespace) -> int:
     from .hw.device import open_device
     from .hw.transport import LinkError
+    from .metrics._json import json_value
     from .runtime.clock import probe_device_clock
     from .runtime.loop import ClockError, LoopConfig, gain_names, run_realtime
     from .runtime.safety import SafetyLayer
@@ -513,8 +513,9 @@ def _firmware_in_the_loop(args: argparse.Namespace) -> Any:
 
 
 def _cmd_relay(args: argparse.Namespace) -> int:
-    from .hw.device import DeviceSpecError, parse_device_spec, parse_host_port
+    # The standard library and pyserial only: the relay runs on a Pi without numpy.
     from .hw.relay import run_relay
+    from .hw.spec import DeviceSpecError, parse_device_spec, parse_host_port
     from .hw.transport import LinkError, SerialTransport
 
     try:
@@ -550,6 +551,7 @@ def _cmd_relay(args: argparse.Namespace) -> int:
 
 
 def _cmd_sessions(args: argparse.Namespace) -> int:
+    from .metrics._json import json_value
     from .store import StoreError, list_sessions
 
     _existing_db(args.db)
