@@ -12,9 +12,11 @@ nor numba, so the command line starts at once and the Raspberry Pi relay
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
 
+TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (~5 ms); mypy knows it
 if TYPE_CHECKING:
+    from typing import Any
+
     from .control import PD, PID, make_controller
     from .experiments import run_gait_experiment
     from .plants import PRESETS, JointModel, PlantBatch, as_joint_model, get_preset
@@ -60,13 +62,16 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    sub = _LAZY.get(name)
-    if sub is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{sub}", __name__), name)
-    globals()[name] = value  # once: later lookups are plain attribute reads
-    return value
+# Hidden from type checkers: they see the imports above, and an unknown name stays an error.
+if not TYPE_CHECKING:
+
+    def __getattr__(name: str) -> Any:
+        sub = _LAZY.get(name)
+        if sub is None:
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(f".{sub}", __name__), name)
+        globals()[name] = value  # once: later lookups are plain attribute reads
+        return value
 
 
 def __dir__() -> list[str]:

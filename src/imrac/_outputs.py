@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -39,6 +38,8 @@ class OutputError(ValueError):
 def _probe(folder: Path, flag: str, shown: str) -> None:
     """Create and remove a file in ``folder``: the only honest test of writability."""
     try:
+        import tempfile  # here: the command line starts without it
+
         fd, tmp = tempfile.mkstemp(prefix=".imrac-probe-", dir=folder)
     except OSError as exc:
         raise OutputError(f"{flag} {shown}: cannot write there ({exc.strerror or exc})") from None
@@ -133,6 +134,8 @@ def atomic_output(path: str | os.PathLike[str], mode: int = 0o666) -> Iterator[P
     Any exception (or KeyboardInterrupt) removes the temporary file and leaves ``path`` as it
     was. The file gets ``mode`` masked by the umask, like a file ``open()`` creates.
     """
+    import tempfile
+
     target = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name[:60]}.", suffix=".tmp", dir=target.parent)
     os.close(fd)

@@ -9,8 +9,6 @@ the design for the models and loop in use, computed once and kept under
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import hashlib
 import json
 import os
 import sys
@@ -83,6 +81,8 @@ def cached_design(models: dict[str, JointModel], settings: DesignSettings,
                   quiet: bool = False) -> ControllerSpec:  # fmt: skip
     """The design for ``models`` and ``settings``: from the cache, or computed and stored
     (an unwritable cache only costs the time of designing again)."""
+    import hashlib
+
     from . import __version__
     from .experiments import ControllerSpec, SpecError, design_controller, models_digest
 
@@ -112,6 +112,8 @@ def with_design(cfg: GaitExperiment, controller_file: str | None, quiet: bool = 
                 ) -> GaitExperiment:  # fmt: skip
     """``cfg`` with its ``design`` set when a controller needs one (``imrac``, ``pd``): the
     controller file (checked against the models and rate) or the cached design."""
+    import dataclasses
+
     from .experiments import design_settings
 
     if controller_file is not None:

@@ -6,8 +6,6 @@ import argparse
 import json
 import math
 import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -167,6 +165,9 @@ def build_config(args: argparse.Namespace) -> GaitExperiment:
 def write_gait_outputs(result: GaitResult, out: Path) -> list[Path]:
     """``stats.json`` and the figures, written into a temporary folder then moved into
     place, so ``out`` never holds half the outputs."""
+    import shutil
+    import tempfile
+
     from .plotting import gait_figures, save_figure
 
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -21,13 +21,16 @@ __all__ = ["FirmwareModel", "VirtualExoskeleton"]
 _LAZY = {"FirmwareModel": "firmware_model", "VirtualExoskeleton": "virtual"}
 
 
-def __getattr__(name: str) -> Any:
-    sub = _LAZY.get(name)
-    if sub is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{sub}", __name__), name)
-    globals()[name] = value
-    return value
+# Hidden from type checkers: they see the imports above, and an unknown name stays an error.
+if not TYPE_CHECKING:
+
+    def __getattr__(name: str) -> Any:
+        sub = _LAZY.get(name)
+        if sub is None:
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(f".{sub}", __name__), name)
+        globals()[name] = value
+        return value
 
 
 def __dir__() -> list[str]:
