@@ -22,6 +22,8 @@ import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from .errors import InputError
+
 __all__ = [
     "OutputError",
     "atomic_output",
@@ -32,7 +34,7 @@ __all__ = [
 ]
 
 
-class OutputError(ValueError):
+class OutputError(InputError):
     """An output path that cannot be written (reported as one line, exit status 2)."""
 
 

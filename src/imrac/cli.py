@@ -20,17 +20,16 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from ._outputs import OutputError, check_output_dir, check_output_file
-from .adaptive import AdaptiveError
-from .cli_args import number_arg, seed_arg
-from .cli_campaign import CampaignUsageError, add_campaign_parser
-from .cli_design import DesignUsageError, add_design_parser
-from .cli_experiment import ExperimentUsageError, add_experiment_parser
-from .cli_identify import IdentifyUsageError, add_identify_parsers
-from .cli_runtime import RuntimeUsageError, add_runtime_parsers
-from .cli_web import WebUsageError, add_web_parsers
-from .control import CONTROLLER_GAINS, ControllerError, make_controller, parse_gains
-from .experiments import ExperimentError, SpecError
+from ._outputs import check_output_dir, check_output_file
+from .cli_args import UsageError, number_arg, seed_arg
+from .cli_campaign import add_campaign_parser
+from .cli_design import add_design_parser
+from .cli_experiment import add_experiment_parser
+from .cli_identify import add_identify_parsers
+from .cli_runtime import add_runtime_parsers
+from .cli_web import add_web_parsers
+from .control import CONTROLLER_GAINS, make_controller, parse_gains
+from .errors import DeviceError, InputError
 from .metrics._json import json_value
 from .plants import (
     PRESET_SOURCES,
@@ -42,17 +41,13 @@ from .plants import (
     get_preset,
 )
 from .sim import CRITERIA, MAX_PROBED_DELAY, SimulationError, StepResponse, step_response
-from .trajectories import TrajectoryError
 from .tuning import METHODS, Bounds, GAOptions, PSOOptions, TuningError, tune
 from .tuning._paper import PAPER_GAINS
 
 EXIT_USAGE = 2
+EXIT_FAULT = 3
 # 10 million samples = 80 MB per response: far beyond any joint step (10 s at 1 ms is 10,001).
 MAX_SAMPLES = 10_000_000
-
-
-class UsageError(Exception):
-    """Bad command-line input: reported as one line, exit status 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -577,26 +572,12 @@ def _say_error(message: str) -> None:
 def _run(args: argparse.Namespace) -> int:
     try:
         return int(args.func(args))
-    except (
-        UsageError,
-        OutputError,
-        PlantError,
-        ControllerError,
-        SimulationError,
-        TuningError,
-        ExperimentUsageError,
-        DesignUsageError,
-        SpecError,
-        RuntimeUsageError,
-        IdentifyUsageError,
-        CampaignUsageError,
-        WebUsageError,
-        ExperimentError,
-        TrajectoryError,
-        AdaptiveError,
-    ) as exc:
+    except InputError as exc:  # every bad value, setting, file or flag (imrac.errors)
         _say_error(str(exc))
         return EXIT_USAGE
+    except DeviceError as exc:  # a device or link failure the command did not report itself
+        _say_error(str(exc))
+        return EXIT_FAULT
     except (np.linalg.LinAlgError, OverflowError, FloatingPointError, MemoryError) as exc:
         # Finite but absurd numbers (e.g. a coefficient of 1e300) reach the linear algebra.
         _say_error(f"cannot simulate these values: {exc}")

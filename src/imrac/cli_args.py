@@ -6,7 +6,13 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["int_arg", "number_arg", "record_id", "seed_arg"]
+from .errors import InputError
+
+__all__ = ["UsageError", "int_arg", "number_arg", "record_id", "seed_arg"]
+
+
+class UsageError(InputError):
+    """Bad command-line input, of any command: reported as one line, exit status 2."""
 
 
 def number_arg(

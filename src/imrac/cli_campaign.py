@@ -9,14 +9,13 @@ from pathlib import Path
 from typing import Any
 
 from ._outputs import check_output_dir
-from .cli_args import number_arg, seed_arg
+from .cli_args import UsageError, number_arg, seed_arg
 from .metrics._json import json_value
 
 __all__ = ["CampaignUsageError", "add_campaign_parser"]
 
 
-class CampaignUsageError(Exception):
-    """Bad campaign input (one line, exit 2)."""
+CampaignUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ._outputs import atomic_write_text, check_output_file
-from .cli_args import number_arg, seed_arg
+from .cli_args import UsageError, number_arg, seed_arg
 from .experiments import (
     ControllerSpec,
     DesignSettings,
@@ -37,8 +37,7 @@ __all__ = ["DesignUsageError", "add_design_parser", "cached_design", "load_contr
 MAX_FILE_BYTES = 1_000_000
 
 
-class DesignUsageError(Exception):
-    """Bad design input or controller file (one line, exit 2)."""
+DesignUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 def _say(msg: str) -> None:

@@ -13,7 +13,7 @@ from typing import Any
 
 from ._outputs import check_output_dir
 from .adaptive import AdaptiveError
-from .cli_args import number_arg, seed_arg
+from .cli_args import UsageError, number_arg, seed_arg
 from .experiments import GaitExperiment, GaitResult, parse_controllers, run_gait_experiment
 from .metrics._json import json_value
 from .trajectories import TrajectoryError, load_trajectory_csv, read_trajectory_text
@@ -21,8 +21,7 @@ from .trajectories import TrajectoryError, load_trajectory_csv, read_trajectory_
 __all__ = ["add_experiment_parser", "write_gait_outputs"]
 
 
-class ExperimentUsageError(Exception):
-    """Bad experiment input (reported by the CLI as one line, exit 2)."""
+ExperimentUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 def _rates(text: str) -> dict[str, tuple[float, ...]]:

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ._outputs import atomic_write_text, check_output_file
-from .cli_args import number_arg, seed_arg
+from .cli_args import UsageError, number_arg, seed_arg
 from .cli_runtime import stop_signals
 from .metrics._json import json_value
 
@@ -26,8 +26,7 @@ leg's coupling: a disturbance the model cannot explain).  Not in ``--out``; in t
 marked by ``settings["lead_in_samples"]``."""
 
 
-class IdentifyUsageError(Exception):
-    """Bad identification input (one line, exit 2)."""
+IdentifyUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 def _load_data(args: argparse.Namespace) -> Any:

@@ -20,7 +20,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from .cli_args import int_arg, number_arg, record_id, seed_arg
+from .cli_args import UsageError, int_arg, number_arg, record_id, seed_arg
 from .metrics._json import json_value
 
 __all__ = ["EXIT_FAULT", "RuntimeUsageError", "add_runtime_parsers"]
@@ -30,8 +30,7 @@ EXIT_FAULT = 3
 MAX_COUNTS_PER_REV = 2**24
 
 
-class RuntimeUsageError(Exception):
-    """Bad runtime input (one line, exit 2)."""
+RuntimeUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 @contextlib.contextmanager

@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from .cli_args import record_id
+from .cli_args import UsageError, record_id
 
 __all__ = ["WebUsageError", "add_web_parsers"]
 
@@ -20,8 +20,7 @@ MIN_PASSWORD = 10
 MAX_PASSWORD = 1024
 
 
-class WebUsageError(Exception):
-    """Bad input for the web commands (one line, exit 2)."""
+WebUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 def _db_arg(db: str) -> str:

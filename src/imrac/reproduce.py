@@ -42,6 +42,7 @@ from . import __version__
 from ._outputs import OutputError, atomic_write_text
 from ._outputs import check_output_dir as _check_output_dir
 from .control import PD, PID, make_controller
+from .errors import InputError
 from .experiments import GaitExperiment, GaitResult, run_gait_experiment
 from .experiments._gait import DEFAULT_RATES, Truth
 from .metrics import trapezoid_weights
@@ -121,7 +122,7 @@ PAPER_2023_TABLE5: Mapping[tuple[str, str], tuple[float, float]] = {
 METHOD_LABEL = {"ga": "GA", "pso": "PSO", "zn": "Z-N"}
 
 
-class ReproduceError(ValueError):
+class ReproduceError(InputError):
     """Settings that cannot be used (unknown paper, output path that is a file, bad seed)."""
 
 

@@ -8,6 +8,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InputError
 from ..plants._batch import as_plant_batch
 from ..sim._lti import poly_add, poly_mul, tf_realisation, zoh
 from ..stability._poles import poles
@@ -25,7 +26,7 @@ __all__ = [
 ]
 
 
-class AdaptiveError(ValueError):
+class AdaptiveError(InputError):
     """Adaptive-controller settings that cannot be used."""
 
 

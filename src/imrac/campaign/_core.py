@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import InputError
 from ..experiments._gait import CONTROLLERS, JOINTS, GaitExperiment, joint_controllers
 from ..plants._chain import ActuatorChain, SensorChain
 from ..plants._joint import preset_family
@@ -46,7 +47,7 @@ PHYSICAL = PHYSICAL_PARAMETERS
 METRICS: tuple[str, ...] = ("me", "ae", "rms")
 
 
-class CampaignError(ValueError):
+class CampaignError(InputError):
     """Campaign settings that cannot be used."""
 
 

@@ -15,6 +15,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InputError
 from ._kernels import PID_CODE, pid_core, pid_core_batch
 
 FloatArray = NDArray[np.float64]
@@ -31,7 +32,7 @@ __all__ = [
 ]
 
 
-class ControllerError(ValueError):
+class ControllerError(InputError):
     """Controller settings that cannot be used (unknown gain name, NaN gain, bad period)."""
 
 

@@ -38,6 +38,7 @@ from ..adaptive._reference import (
     reference_model_2023,
 )
 from ..control._joints import PerJoint
+from ..errors import InputError
 from ..metrics._json import json_value
 from ..plants._chain import ActuatorChain, SensorChain
 from ..plants._joint import JointModel, preset_family
@@ -93,7 +94,7 @@ DEFAULT_RATES: dict[str, tuple[float, ...]] = {
 }
 
 
-class ExperimentError(ValueError):
+class ExperimentError(InputError):
     """Experiment settings that cannot be used."""
 
 

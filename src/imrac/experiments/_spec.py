@@ -22,6 +22,7 @@ import numpy as np
 from ..adaptive._mit import MITPD2023, MITPID2019, AdaptiveOptions
 from ..adaptive._reference import AdaptiveError, ReferenceModel
 from ..control._pid import PD, PID, ControllerError
+from ..errors import InputError
 from ..plants._joint import JointModel
 
 __all__ = [
@@ -53,7 +54,7 @@ MIN_RATE_HZ = 50.0
 MAX_V = 48.0
 
 
-class SpecError(ValueError):
+class SpecError(InputError):
     """A controller specification (or its file) that cannot be used: one clear line."""
 
 

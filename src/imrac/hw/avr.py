@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import DeviceError
 from ..plants._joint import JointModel
 from .protocol import NUM_MOTORS
 from .virtual import LockStep, VirtualLeg
@@ -65,7 +66,7 @@ _TICK = struct.Struct("<cI4i4iBH")
 _REPLY = struct.Struct("<cQ4f4B4BBIIH")
 
 
-class HarnessError(RuntimeError):
+class HarnessError(DeviceError, RuntimeError):
     """The harness is missing, exited, or answered out of protocol."""
 
 

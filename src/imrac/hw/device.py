@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InputError
 from ..plants._chain import voltage_to_pwm
 from .protocol import (
     NUM_MOTORS,
@@ -63,7 +64,7 @@ MAX_KEPT_ERRORS = 1000
 """How many undecodable frames a :class:`Device` keeps (it counts them all)."""
 
 
-class DeviceSpecError(ValueError):
+class DeviceSpecError(InputError):
     """A ``--device`` string that names no device."""
 
 

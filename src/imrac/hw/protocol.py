@@ -33,6 +33,8 @@ from dataclasses import dataclass
 from enum import IntEnum, IntFlag, StrEnum
 from typing import Final, TypeAlias, TypeVar
 
+from ..errors import DeviceError
+
 __all__ = [
     "HEADER_LEN",
     "JOINTS",
@@ -121,7 +123,7 @@ class ErrorKind(StrEnum):
     """A field out of its domain: direction not 0/1, or a reserved COMMAND flag set."""
 
 
-class ProtocolError(ValueError):
+class ProtocolError(DeviceError, ValueError):
     """A received frame was rejected.
 
     Parameters

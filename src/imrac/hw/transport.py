@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
+from ..errors import DeviceError
 from .virtual import VirtualExoskeleton
 
 __all__ = [
@@ -31,7 +32,7 @@ DEFAULT_BAUD = 1_000_000
 """Serial rate the firmware uses by default (``docs/protocol.md``: ~2.5 kHz pipelined)."""
 
 
-class LinkError(OSError):
+class LinkError(DeviceError, OSError):
     """The link to the device is gone (or could not be opened)."""
 
 

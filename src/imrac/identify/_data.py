@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InputError
+
 FloatArray = NDArray[np.float64]
 
 __all__ = [
@@ -35,7 +37,7 @@ MAX_CSV_BYTES = 100_000_000
 """Largest identification CSV read (1,000,000 rows of shortest round-trip floats are ~60 MB)."""
 
 
-class IdentificationError(ValueError):
+class IdentificationError(InputError):
     """A record or setting that cannot be identified from."""
 
     __module__ = "imrac.identify"

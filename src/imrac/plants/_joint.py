@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InputError
 from ..stability._poles import poles
 
 FloatArray = NDArray[np.float64]
@@ -30,7 +31,7 @@ __all__ = [
 ]
 
 
-class PlantError(ValueError):
+class PlantError(InputError):
     """A plant description that cannot be used (bad coefficient, unknown preset, wrong order)."""
 
 

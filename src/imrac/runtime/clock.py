@@ -15,6 +15,7 @@ import math
 import time
 from typing import Protocol
 
+from ..errors import InputError
 from ..hw.device import Device, Measurement
 from ..hw.transport import LinkError
 
@@ -34,7 +35,7 @@ CLOCK_MODES = ("auto", "wall", "device")
 """``--clock`` values: ``auto`` takes the device's time when it sends TICKs, else wall time."""
 
 
-class ClockError(ValueError):
+class ClockError(InputError):
     """A clock that cannot serve this device (e.g. ``device`` time for a real device)."""
 
 

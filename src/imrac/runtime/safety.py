@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InputError
 from ..trajectories import DEFAULT_RANGE_OF_MOTION, RangeOfMotion
 
 FloatArray = NDArray[np.float64]
@@ -35,7 +36,7 @@ FloatArray = NDArray[np.float64]
 __all__ = ["SAFETY_RANGES", "Fault", "SafetyConfig", "SafetyDecision", "SafetyError", "SafetyLayer"]
 
 
-class SafetyError(ValueError):
+class SafetyError(InputError):
     """A safety setting outside its physical range (refused before any device is opened)."""
 
 

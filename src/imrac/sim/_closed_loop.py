@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control._pid import LinearController
+from ..errors import InputError
 from ..metrics._step import trapezoid_weights
 from ..plants._batch import PlantBatch, as_plant_batch
 from ..stability._poles import poles as poly_roots
@@ -27,7 +28,7 @@ __all__ = ["CRITERIA", "ClosedLoop", "SimulationError", "closed_loop", "sample_t
 CRITERIA: tuple[Criterion, ...] = ("itae", "iae", "ise", "itse")
 
 
-class SimulationError(ValueError):
+class SimulationError(InputError):
     """Simulation settings that cannot be used (bad horizon or period, size mismatch)."""
 
 

@@ -23,6 +23,7 @@ from sqlalchemy import (
     event,
 )
 
+from ..errors import InputError
 from ..hw.protocol import JOINTS
 
 __all__ = [
@@ -36,7 +37,7 @@ __all__ = [
 ]
 
 
-class StoreError(ValueError):
+class StoreError(InputError):
     """A database URL or session that cannot be used."""
 
 

@@ -15,6 +15,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InputError
+
 FloatArray = NDArray[np.float64]
 JointLabel = Literal["hip", "knee"]
 
@@ -27,7 +29,7 @@ __all__ = [
 ]
 
 
-class TrajectoryError(ValueError):
+class TrajectoryError(InputError):
     """A reference trajectory that cannot be used (bad settings, bad data, outside the limits)."""
 
     __module__ = "imrac.trajectories"

@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..control._factory import CONTROLLER_GAINS, make_controller
 from ..control._pid import MAX_GAIN
+from ..errors import InputError
 from ..plants._batch import PlantBatch, as_plant_batch
 from ..plants._chain import ActuatorChain
 from ..sim._closed_loop import CRITERIA, Criterion, criterion_cost, sample_times, step_costs
@@ -24,7 +25,7 @@ _SATURATED_CHUNK = 500
 """Candidates simulated together in the saturated loop (as :func:`step_costs` chunks)."""
 
 
-class TuningError(ValueError):
+class TuningError(InputError):
     """Tuning settings that cannot be used (bad bounds, population, iterations, method)."""
 
 
