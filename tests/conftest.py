@@ -19,6 +19,29 @@ os.environ["IMRAC_CACHE_DIR"] = tempfile.mkdtemp(prefix="imrac-test-cache-")
 atexit.register(shutil.rmtree, os.environ["IMRAC_CACHE_DIR"], True)
 
 
+IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+"""CI sets ``CI=true`` (``.ci/run``): there a missing service fails the run."""
+
+
+def require(available: bool, what: str, how: str) -> None:
+    """A test needs ``what`` (a service or tool, e.g. PostgreSQL): without it, a clear skip
+    on a developer's machine (``-ra`` lists the reason) and a failure in CI, where
+    ``scripts/test`` installs and starts everything."""
+    if available:
+        return
+    message = f"{what} is not available: {how}"
+    if IN_CI:
+        pytest.fail(message + " (CI=true: every service must be there)", pytrace=False)
+    pytest.skip(message)
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if item.get_closest_marker("browser") is not None:
+        found = shutil.which("chromium") is not None or os.path.exists("/usr/bin/chromium")
+        require(found, "Chromium", "the browser tests drive Debian's chromium (scripts/test "
+                "installs it)")  # fmt: skip
+
+
 @pytest.fixture(params=sorted(PRESETS))
 def preset(request: pytest.FixtureRequest) -> JointModel:
     """Each of the four preset joint models in turn."""

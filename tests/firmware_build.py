@@ -11,12 +11,15 @@ from __future__ import annotations
 
 import fcntl
 import functools
+import shutil
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from imrac.hw.avr import AvrHarness
+
+from .conftest import require
 
 REPO = Path(__file__).resolve().parents[1]
 FIRMWARE_DIR = REPO / "firmware"
@@ -49,6 +52,12 @@ def build_firmware() -> FirmwareBuild:
     FirmwareBuildError
         If make fails (missing toolchain, compile error, size budget exceeded).
     """
+    tools = ("make", "avr-gcc", "avr-objcopy", "cc")
+    missing = [t for t in tools if shutil.which(t) is None]
+    if not Path("/usr/include/simavr/sim_avr.h").exists():
+        missing.append("libsimavr-dev")
+    require(not missing, "the AVR toolchain", f"missing {', '.join(missing)} (scripts/test "
+            "installs gcc-avr, avr-libc, binutils-avr, simavr, libsimavr-dev)")  # fmt: skip
     BUILD_DIR.mkdir(parents=True, exist_ok=True)
     with open(BUILD_DIR / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)

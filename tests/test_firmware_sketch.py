@@ -39,6 +39,8 @@ from imrac.hw.protocol import (
     encode,
 )
 
+from .conftest import require
+
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware"
 SKETCH = FIRMWARE / "imrac_exo"
@@ -53,11 +55,17 @@ BAD_CRC = int(Fault.BAD_CRC)
 BAD_FRAME = int(Fault.BAD_FRAME)
 WRAP = 2**32  # micros() wraps here
 
+pytestmark = pytest.mark.firmware
+
 
 def _gxx() -> str:
     gxx = shutil.which("g++")
-    if gxx is None:
-        pytest.fail("g++ not found: the firmware sketch test needs a host C++ compiler")
+    require(
+        gxx is not None,
+        "g++",
+        "the firmware sketch test needs a host C++ compiler (scripts/test installs g++)",
+    )
+    assert gxx is not None
     return gxx
 
 

@@ -21,12 +21,20 @@ from imrac.store import SessionRecorder, engine_for, list_sessions, load_session
 from imrac.web import create_app, hash_password
 from imrac.web._models import User
 
+from .conftest import require
+
+pytestmark = pytest.mark.postgres
+
 BASE = os.environ.get("IMRAC_TEST_POSTGRES_URL", "")
 
 
 @pytest.fixture
 def pg_url() -> Iterator[str]:
-    assert BASE, "IMRAC_TEST_POSTGRES_URL is not set: run the tests with scripts/test"
+    require(
+        bool(BASE),
+        "PostgreSQL",
+        "IMRAC_TEST_POSTGRES_URL is not set (scripts/test starts a server and sets it)",
+    )
     name = f"imrac_t_{secrets.token_hex(4)}"
     admin = sa.create_engine(BASE, isolation_level="AUTOCOMMIT")
     with admin.connect() as c:

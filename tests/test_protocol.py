@@ -45,6 +45,8 @@ from imrac.hw.protocol import (
     frame_len,
 )
 
+from .conftest import require
+
 ROOT = Path(__file__).resolve().parents[1]
 VECTORS = ROOT / "tests" / "vectors" / "protocol_vectors.json"
 FIRMWARE = ROOT / "firmware"
@@ -421,11 +423,16 @@ def test_encode_rejects_bad_arguments() -> None:
         encode("hello", 0)  # type: ignore[arg-type]
 
 
+@pytest.mark.firmware
 def test_cpp_codec_against_vectors(tmp_path: Path) -> None:
     """Build firmware/test_protocol.cpp with g++ and run it on the same vector file."""
     gxx = shutil.which("g++")
-    if gxx is None:
-        pytest.fail("g++ not found: the firmware codec test needs a host C++17 compiler")
+    require(
+        gxx is not None,
+        "g++",
+        "the firmware codec test needs a host C++17 compiler (scripts/test installs g++)",
+    )
+    assert gxx is not None
     exe = tmp_path / "test_protocol"
     build = subprocess.run(
         [
