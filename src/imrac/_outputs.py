@@ -21,6 +21,8 @@ import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from .errors import InputError
+
 __all__ = [
     "OutputError",
     "atomic_output",
@@ -31,7 +33,7 @@ __all__ = [
 ]
 
 
-class OutputError(ValueError):
+class OutputError(InputError):
     """An output path that cannot be written (reported as one line, exit status 2)."""
 
 

@@ -23,14 +23,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from ._choices import CONTROLLER_GAINS, CRITERIA, METHODS
-from ._outputs import OutputError, check_output_dir, check_output_file
-from .cli_args import number_arg, seed_arg
-from .cli_campaign import CampaignUsageError, add_campaign_parser
-from .cli_design import DesignUsageError, add_design_parser
-from .cli_experiment import ExperimentUsageError, add_experiment_parser
-from .cli_identify import IdentifyUsageError, add_identify_parsers
-from .cli_runtime import RuntimeUsageError, add_runtime_parsers
-from .cli_web import WebUsageError, add_web_parsers
+from ._outputs import check_output_dir, check_output_file
+from .cli_args import UsageError, number_arg, seed_arg
+from .cli_campaign import add_campaign_parser
+from .cli_design import add_design_parser
+from .cli_experiment import add_experiment_parser
+from .cli_identify import add_identify_parsers
+from .cli_runtime import add_runtime_parsers
+from .cli_web import add_web_parsers
+from .errors import DeviceError, InputError
 
 if TYPE_CHECKING:
     from .plants import ActuatorChain, JointModel, SensorChain
@@ -38,12 +39,9 @@ if TYPE_CHECKING:
     from .tuning import Bounds
 
 EXIT_USAGE = 2
+EXIT_FAULT = 3
 # 10 million samples = 80 MB per response: far beyond any joint step (10 s at 1 ms is 10,001).
 MAX_SAMPLES = 10_000_000
-
-
-class UsageError(Exception):
-    """Bad command-line input: reported as one line, exit status 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -600,37 +598,11 @@ def _say_error(message: str) -> None:
     print(f"imrac: error: {text}", file=sys.stderr)
 
 
-# Errors of bad input raised by the numerics, by where they are defined.  They are looked up
-# when an error is caught, among the modules already imported: an exception can only come
-# from a module that was loaded, and a command that never loads numpy (``imrac relay`` on a
-# Raspberry Pi) must not import it to report its own error.
-_NUMERIC_ERRORS = (
-    ("imrac.plants", "PlantError"),
-    ("imrac.control", "ControllerError"),
-    ("imrac.sim", "SimulationError"),
-    ("imrac.tuning", "TuningError"),
-    ("imrac.experiments", "SpecError"),
-    ("imrac.experiments", "ExperimentError"),
-    ("imrac.trajectories", "TrajectoryError"),
-    ("imrac.adaptive", "AdaptiveError"),
-)
-
-
-def _usage_errors() -> tuple[type[BaseException], ...]:
-    """The exception classes reported as one line and exit status 2."""
-    found: list[type[BaseException]] = [
-        UsageError, OutputError, ExperimentUsageError, DesignUsageError, RuntimeUsageError,
-        IdentifyUsageError, CampaignUsageError, WebUsageError,
-    ]  # fmt: skip
-    for module, name in _NUMERIC_ERRORS:
-        cls = getattr(sys.modules.get(module), name, None)
-        if isinstance(cls, type) and issubclass(cls, BaseException):
-            found.append(cls)
-    return tuple(found)
-
-
 def _numeric_failures() -> tuple[type[BaseException], ...]:
-    """Finite but absurd numbers reaching the arithmetic (numpy's only if it was loaded)."""
+    """Finite but absurd numbers reaching the arithmetic.  numpy's error only if numpy was
+    loaded: a command that never loads it (``imrac relay`` on a Raspberry Pi) cannot raise it
+    and must not import numpy to report its own error.  (An ``except`` clause's classes are
+    evaluated only when an exception reaches it.)"""
     found: list[type[BaseException]] = [OverflowError, FloatingPointError, MemoryError]
     np = sys.modules.get("numpy")
     if np is not None:
@@ -641,31 +613,26 @@ def _numeric_failures() -> tuple[type[BaseException], ...]:
 def _run(args: argparse.Namespace) -> int:
     try:
         return int(args.func(args))
-    except Exception as exc:
-        status = _reported(exc)
-        if status is None:
-            raise
-        return status
-
-
-def _reported(exc: Exception) -> int | None:
-    """Report ``exc`` as one line and return the exit status; None: not ours to report."""
-    if isinstance(exc, _usage_errors()):
+    except InputError as exc:  # every bad value, setting, file or flag (imrac.errors)
         _say_error(str(exc))
         return EXIT_USAGE
-    if isinstance(exc, _numeric_failures()):
+    except DeviceError as exc:  # a device or link failure the command did not report itself
+        _say_error(str(exc))
+        return EXIT_FAULT
+    except _numeric_failures() as exc:
         # Finite but absurd numbers (e.g. a coefficient of 1e300) reach the linear algebra.
         _say_error(f"cannot simulate these values: {exc}")
         return EXIT_USAGE
-    if isinstance(exc, BrokenPipeError):  # pragma: no cover - e.g. `imrac plants | head`
+    except BrokenPipeError:  # pragma: no cover - e.g. `imrac plants | head`
         return 0
-    if isinstance(exc, OSError) and exc.errno in _NO_ROOM:
+    except OSError as exc:
+        if exc.errno not in _NO_ROOM:
+            raise
         # A disk, quota or file-size limit reached by a cache on the way (numba's, the
         # design cache's): one line naming the file, never a traceback.
         where = f"{exc.filename}: " if exc.filename else ""
         _say_error(f"cannot write {where}{exc.strerror or exc}")
         return EXIT_USAGE
-    return None
 
 
 _NO_ROOM = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS})

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ._outputs import check_output_dir
-from .cli_args import number_arg, seed_arg
+from .cli_args import UsageError, number_arg, seed_arg
 
 if TYPE_CHECKING:
     from .experiments import GaitExperiment, GaitResult
@@ -18,8 +18,7 @@ if TYPE_CHECKING:
 __all__ = ["add_experiment_parser", "write_gait_outputs"]
 
 
-class ExperimentUsageError(Exception):
-    """Bad experiment input (reported by the CLI as one line, exit 2)."""
+ExperimentUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 def _rates(text: str) -> dict[str, tuple[float, ...]]:

@@ -10,7 +10,7 @@ from typing import Any
 
 from ._choices import EXCITATION_SIGNALS, IDENTIFY_METHODS
 from ._outputs import atomic_write_text, check_output_file
-from .cli_args import number_arg, seed_arg
+from .cli_args import UsageError, number_arg, seed_arg
 from .cli_runtime import stop_signals
 
 __all__ = ["IdentifyUsageError", "add_identify_parsers"]
@@ -24,8 +24,7 @@ leg's coupling: a disturbance the model cannot explain).  Not in ``--out``; in t
 marked by ``settings["lead_in_samples"]``."""
 
 
-class IdentifyUsageError(Exception):
-    """Bad identification input (one line, exit 2)."""
+IdentifyUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 def _load_data(args: argparse.Namespace) -> Any:

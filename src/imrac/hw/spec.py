@@ -6,12 +6,13 @@
 
 from __future__ import annotations
 
+from ..errors import InputError
 from .transport import DEFAULT_BAUD
 
 __all__ = ["DeviceSpecError", "parse_device_spec", "parse_host_port"]
 
 
-class DeviceSpecError(ValueError):
+class DeviceSpecError(InputError):
     """A ``--device`` string that names no device."""
 
 

@@ -15,6 +15,8 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
+from ..errors import DeviceError
+
 if TYPE_CHECKING:  # numpy: not for the relay, which needs this module (standard library only)
     from .virtual import VirtualExoskeleton
 
@@ -32,7 +34,7 @@ DEFAULT_BAUD = 1_000_000
 """Serial rate the firmware uses by default (``docs/protocol.md``: ~2.5 kHz pipelined)."""
 
 
-class LinkError(OSError):
+class LinkError(DeviceError, OSError):
     """The link to the device is gone (or could not be opened)."""
 
 

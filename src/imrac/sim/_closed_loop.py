@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from .._choices import CRITERIA as CRITERIA
 from .._choices import Criterion as Criterion
 from ..control._pid import LinearController
+from ..errors import InputError
 from ..metrics._step import trapezoid_weights
 from ..plants._batch import PlantBatch, as_plant_batch
 from ..stability._poles import poles as poly_roots
@@ -24,7 +25,7 @@ FloatArray = NDArray[np.float64]
 __all__ = ["CRITERIA", "ClosedLoop", "SimulationError", "closed_loop", "sample_times", "step_costs"]
 
 
-class SimulationError(ValueError):
+class SimulationError(InputError):
     """Simulation settings that cannot be used (bad horizon or period, size mismatch)."""
 
 
