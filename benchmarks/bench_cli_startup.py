@@ -79,6 +79,7 @@ def _once(argv: list[str], env: dict[str, str]) -> tuple[float, float]:
 
 
 def measure(srcs: list[Path], runs: int) -> dict[str, Any]:
+    load_start = list(os.getloadavg())
     listed = [sub_commands(s) for s in srcs]
     common = [c for c in listed[-1] if all(c in cmds for cmds in listed)]
     cases: list[tuple[str, list[str]]] = [
@@ -110,6 +111,7 @@ def measure(srcs: list[Path], runs: int) -> dict[str, Any]:
     return {
         "python": sys.version.split()[0],
         "cpus": os.cpu_count(),
+        "load_average_start": load_start,
         "load_average": list(os.getloadavg()),
         "runs": runs,
         "srcs": [str(s) for s in srcs],
@@ -123,13 +125,13 @@ def measure(srcs: list[Path], runs: int) -> dict[str, Any]:
 
 def _print(res: dict[str, Any], labels: list[str]) -> None:
     print(f"python {res['python']}, {res['cpus']} CPUs, load average "
-          f"{res['load_average'][0]:.1f}; median of {res['runs']} runs")  # fmt: skip
+          f"{res['load_average_start'][0]:.1f} at the start, {res['load_average'][0]:.1f} at the "
+          f"end; median of {res['runs']} runs")  # fmt: skip
     print(f"python -c pass: {res['python_c_pass_s']:.3f} s wall, "
           f"{res['python_c_pass_cpu_s']:.3f} s CPU\n")  # fmt: skip
-    width = max(len(r["command"]) for r in res["rows"])
-    head = f"{'wall s (x pass), CPU s (x pass)':<{width}}" + "".join(
-        f" | {lab:>29}" for lab in labels
-    )
+    title = "wall s (x pass), CPU s (x pass)"
+    width = max(len(title), *(len(r["command"]) for r in res["rows"]))
+    head = f"{title:<{width}}" + "".join(f" | {lab:>29}" for lab in labels)
     print(head)
     print("-" * len(head))
     for r in res["rows"]:
