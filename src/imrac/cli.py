@@ -29,6 +29,7 @@ from .cli_identify import add_identify_parsers
 from .cli_runtime import add_runtime_parsers
 from .cli_web import add_web_parsers
 from .control import CONTROLLER_GAINS, make_controller, parse_gains
+from .defaults import SUPPLY_V
 from .errors import DeviceError, InputError
 from .metrics._json import json_value
 from .plants import (
@@ -215,7 +216,7 @@ def _cmd_step(args: argparse.Namespace) -> int:
         raise UsageError(f"--delay-samples must be between 0 and {MAX_PROBED_DELAY}")
     if args.seed is not None and not (args.sampled and args.noise_std_rad > 0):
         raise UsageError("--seed seeds the measurement noise: it needs --sampled --noise-std-rad")
-    if args.no_saturation and (args.v_max != 12.0 or args.pwm_bits != 8):
+    if args.no_saturation and (args.v_max != SUPPLY_V or args.pwm_bits != 8):
         # Without a voltage limit there is no PWM range either: both would be ignored.
         raise UsageError("--v-max and --pwm-bits have no effect with --no-saturation")
     if args.plot is not None:
@@ -257,7 +258,7 @@ def _cmd_step(args: argparse.Namespace) -> int:
 def _chain_flags_given(args: argparse.Namespace) -> bool:
     return bool(
         args.no_saturation
-        or args.v_max != 12.0
+        or args.v_max != SUPPLY_V
         or args.pwm_bits != 8
         or args.encoder_cpr
         or args.noise_std_rad
@@ -477,7 +478,7 @@ def build_parser() -> argparse.ArgumentParser:
     ss.add_argument("--t-end", type=number_arg("--t-end"), default=10.0, help="horizon [s]")
     ss.add_argument("--dt", type=number_arg("--dt"), default=1e-3, help="sample period [s]")
     ss.add_argument("--sampled", action="store_true", help="sampled-data loop (ZOH, PWM, ...)")
-    ss.add_argument("--v-max", type=number_arg("--v-max"), default=12.0, help="supply [V]")
+    ss.add_argument("--v-max", type=number_arg("--v-max"), default=SUPPLY_V, help="supply [V]")
     ss.add_argument("--no-saturation", action="store_true", help="sampled: no voltage limit")
     ss.add_argument("--pwm-bits", type=int, default=8, help="sampled: PWM bits (0 = off)")
     ss.add_argument("--encoder-cpr", type=int, default=0, help="sampled: encoder counts/rev")

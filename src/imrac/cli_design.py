@@ -19,6 +19,7 @@ from typing import Any
 
 from ._outputs import atomic_write_text, check_output_file
 from .cli_args import UsageError, number_arg, seed_arg
+from .defaults import MAX_AMPLITUDE, MIN_DESIGN_AMPLITUDE
 from .experiments import (
     ControllerSpec,
     DesignSettings,
@@ -142,7 +143,7 @@ def add_design_parser(sub: Any) -> None:
     d.add_argument("--seed", type=seed_arg, default=0)
     d.add_argument(
         "--amplitude",
-        type=number_arg("--amplitude", 0.05, 1.5, strict=False),
+        type=number_arg("--amplitude", MIN_DESIGN_AMPLITUDE, MAX_AMPLITUDE, strict=False),
         default=1.0,
         help="walk amplitude of the objective (share of normal gait)",
     )

@@ -14,6 +14,7 @@ from typing import Any
 from ._outputs import check_output_dir
 from .adaptive import AdaptiveError
 from .cli_args import UsageError, number_arg, seed_arg
+from .defaults import MAX_AMPLITUDE
 from .experiments import GaitExperiment, GaitResult, parse_controllers, run_gait_experiment
 from .metrics._json import json_value
 from .trajectories import TrajectoryError, load_trajectory_csv, read_trajectory_text
@@ -78,7 +79,7 @@ def add_experiment_parser(sub: Any, handler: Any) -> None:
     g.add_argument("--controllers", default="mrac,imrac-zn,imrac")
     g.add_argument("--duration", type=number_arg("--duration", 0), default=78.0, help="s")
     g.add_argument("--stride", type=number_arg("--stride", 0), default=2.5, help="stride period, s")
-    g.add_argument("--amplitude", type=number_arg("--amplitude", 0, 1.5, strict=False),
+    g.add_argument("--amplitude", type=number_arg("--amplitude", 0, MAX_AMPLITUDE, strict=False),
                    default=1.0, help="share of normal range")  # fmt: skip
     g.add_argument("--trajectory-csv", help="reference CSV (t_s, hip_deg|hip_rad, knee_...)")
     g.add_argument("--rates", help="adaptation gains, e.g. 1,1 or hip=1,1;knee=2,2")
@@ -131,8 +132,10 @@ def _refuse_unused(args: argparse.Namespace, controllers: tuple[str, ...]) -> No
 
 def build_config(args: argparse.Namespace) -> GaitExperiment:
     """Validated settings from the command line (raises on bad input, before any work)."""
-    if not (math.isfinite(args.amplitude) and 0 <= args.amplitude <= 1.5):
-        raise ExperimentUsageError(f"--amplitude must be in [0, 1.5], got {args.amplitude}")
+    if not (math.isfinite(args.amplitude) and 0 <= args.amplitude <= MAX_AMPLITUDE):
+        raise ExperimentUsageError(
+            f"--amplitude must be in [0, {MAX_AMPLITUDE:g}], got {args.amplitude}"
+        )
     controllers = parse_controllers(args.controllers)
     _refuse_unused(args, controllers)
     reference = None

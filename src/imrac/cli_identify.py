@@ -13,6 +13,7 @@ import numpy as np
 from ._outputs import atomic_write_text, check_output_file
 from .cli_args import UsageError, number_arg, seed_arg
 from .cli_runtime import stop_signals
+from .defaults import SUPPLY_V
 from .metrics._json import json_value
 
 __all__ = ["IdentifyUsageError", "add_identify_parsers"]
@@ -74,7 +75,7 @@ def _load_data(args: argparse.Namespace) -> Any:
                 t = [r[cols.index("t_s")] for r in rows]
             # The voltage the driver applied: the duty sent, after the 8-bit quantisation.
             di, ri = cols.index(f"duty_{joint}"), cols.index(f"direction_{joint}")
-            v = [(-1.0 if r[ri] else 1.0) * r[di] / 255.0 * 12.0 for r in rows]
+            v = [(-1.0 if r[ri] else 1.0) * r[di] / 255.0 * SUPPLY_V for r in rows]
             y = [r[cols.index(f"measured_{joint}_rad")] for r in rows]
         except ValueError:
             raise IdentifyUsageError("the session lacks voltage or angle columns") from None
@@ -201,8 +202,8 @@ def _cmd_excite(args: argparse.Namespace) -> int:
             rec_path = rec_path[len("sqlite:///") :]
         if "://" not in rec_path:
             check_output_file(rec_path, "--record")
-    if abs(args.offset_v or 0.0) + args.amplitude_v > 12.0:
-        raise IdentifyUsageError("--offset-v + --amplitude-v beyond the 12 V supply")
+    if abs(args.offset_v or 0.0) + args.amplitude_v > SUPPLY_V:
+        raise IdentifyUsageError(f"--offset-v + --amplitude-v beyond the {SUPPLY_V:g} V supply")
     if args.bit_ms is not None and args.signal != "prbs":
         raise IdentifyUsageError(f"--bit-ms sets the PRBS bit; --signal {args.signal} has none")
     if args.bit_ms is not None and args.bit_ms * 1e-3 > args.duration:

@@ -21,6 +21,7 @@ from types import FrameType
 from typing import Any
 
 from .cli_args import UsageError, int_arg, number_arg, record_id, seed_arg
+from .defaults import MAX_AMPLITUDE
 from .metrics._json import json_value
 
 __all__ = ["EXIT_FAULT", "RuntimeUsageError", "add_runtime_parsers"]
@@ -613,8 +614,8 @@ def add_runtime_parsers(sub: Any) -> None:
     r.add_argument("--duration", type=number_arg("--duration", 0), default=10.0, help="s")
     r.add_argument("--trajectory", default="gait", help="gait | CSV (t_s, hip_deg, knee_deg)")
     r.add_argument("--stride", type=number_arg("--stride", 0), default=2.5, help="stride period, s")
-    r.add_argument("--amplitude", type=number_arg("--amplitude", 0, 1.5, strict=False), default=0.5,
-                   help="share of the normal range of motion")  # fmt: skip
+    r.add_argument("--amplitude", type=number_arg("--amplitude", 0, MAX_AMPLITUDE, strict=False),
+                   default=0.5, help="share of the normal range of motion")  # fmt: skip
     r.add_argument(
         "--gains", help="initial gains of imrac-paper, e.g. hip=5.34,19.9;knee=2.77,8.92"
     )

@@ -30,6 +30,7 @@ from ..control._kernels import (
     controller_step_batch,
 )
 from ..control._pid import PIDState
+from ..defaults import SUPPLY_V
 from ..plants._batch import as_plant_batch
 from ._reference import (
     AdaptiveError,
@@ -192,7 +193,7 @@ class _MITBase:
     rates: FloatArray
     dt: float = 1e-3
     derivative_filter_s: float = 2e-3
-    u_max: float | None = 12.0
+    u_max: float | None = SUPPLY_V
     options: AdaptiveOptions = field(default_factory=AdaptiveOptions)
     _code: int = field(init=False, repr=False, compare=False, default=-1)
     _P: FloatArray = field(

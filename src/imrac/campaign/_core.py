@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..defaults import MAX_AMPLITUDE
 from ..errors import InputError
 from ..experiments._gait import CONTROLLERS, JOINTS, GaitExperiment, joint_controllers
 from ..plants._chain import ActuatorChain, SensorChain
@@ -140,8 +141,10 @@ class CampaignSpec:
                 raise CampaignError(f"{name} must be positive, got {v!r}")
         if self.duration_s / self.dt > 10_000_000:
             raise CampaignError("duration / dt beyond 10 million periods")
-        if not (math.isfinite(self.amplitude) and 0.0 <= self.amplitude <= 1.5):
-            raise CampaignError(f"amplitude must be in [0, 1.5], got {self.amplitude!r}")
+        if not (math.isfinite(self.amplitude) and 0.0 <= self.amplitude <= MAX_AMPLITUDE):
+            raise CampaignError(
+                f"amplitude must be in [0, {MAX_AMPLITUDE:g}], got {self.amplitude!r}"
+            )
         if not (isinstance(self.chunk, int) and 1 <= self.chunk <= MAX_CHUNK):
             raise CampaignError(f"chunk must be 1..{MAX_CHUNK:,} plants, got {self.chunk!r}")
         if not (isinstance(self.seed, int) and self.seed >= 0):

@@ -15,6 +15,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..defaults import SUPPLY_V
 from ..errors import InputError
 from ._kernels import PID_CODE, pid_core, pid_core_batch
 
@@ -270,7 +271,7 @@ class PID(_ParallelCore):
     kd: FloatArray | float
     dt: float = 1e-3
     derivative_filter_s: float = 2e-3
-    u_max: float | None = 12.0
+    u_max: float | None = SUPPLY_V
     _n: int = field(init=False, repr=False, default=1)
 
     def __post_init__(self) -> None:
@@ -321,7 +322,7 @@ class PD(_ParallelCore):
     Lambda: FloatArray | float
     dt: float = 1e-3
     derivative_filter_s: float = 2e-3
-    u_max: float | None = 12.0
+    u_max: float | None = SUPPLY_V
     _n: int = field(init=False, repr=False, default=1)
 
     def __post_init__(self) -> None:

@@ -60,6 +60,7 @@ from numpy.typing import NDArray
 from ..adaptive._mit import MITPD2023, MITPID2019, AdaptiveOptions
 from ..adaptive._reference import ReferenceModel
 from ..control._pid import PD, PID
+from ..defaults import MAX_AMPLITUDE, MIN_DESIGN_AMPLITUDE, SUPPLY_V
 from ..plants._chain import ActuatorChain, SensorChain
 from ..plants._joint import JointModel
 from ..plants._leg import PHYSICAL_PARAMETERS, LegModel, scale_leg, virtual_leg
@@ -143,7 +144,7 @@ class DesignSettings:
     noise_std_rad: float = 2e-4
     delay_samples: int = 1
     pwm_bits: int = 8
-    v_max: float = 12.0
+    v_max: float = SUPPLY_V
     derivative_filter_s: float = 2e-3
     pole_radius: float = 0.99
     min_gain_margin: float = 2.0
@@ -168,7 +169,7 @@ class DesignSettings:
             ("rate_hz", self.rate_hz, 50.0, 20_000.0),
             ("stride_s", self.stride_s, 0.5, 10.0),
             ("fast_stride_s", self.fast_stride_s, 0.0, 10.0),
-            ("amplitude", self.amplitude, 0.05, 1.5),
+            ("amplitude", self.amplitude, MIN_DESIGN_AMPLITUDE, MAX_AMPLITUDE),
             ("perturb", self.perturb, 0.0, 0.9),
             ("noise_std_rad", self.noise_std_rad, 0.0, 0.1),
             ("v_max", self.v_max, 0.1, 48.0),

@@ -38,6 +38,7 @@ from ..adaptive._reference import (
     reference_model_2023,
 )
 from ..control._joints import PerJoint
+from ..defaults import MAX_AMPLITUDE, MIN_DESIGN_AMPLITUDE, SUPPLY_V
 from ..errors import InputError
 from ..metrics._json import json_value
 from ..plants._chain import ActuatorChain, SensorChain
@@ -56,7 +57,7 @@ Truth = Literal["linear", "nonlinear"]
 CONTROLLERS: tuple[str, ...] = ("mrac", "imrac-zn", "imrac", "imrac-paper", "pd", "pid")
 ADAPTIVE: tuple[str, ...] = ("mrac", "imrac-zn", "imrac", "imrac-paper")
 JOINTS: tuple[str, str] = ("hip", "knee")
-V_MAX = 12.0  # the papers' supply: the actuator chain's saturation
+V_MAX = SUPPLY_V  # the actuator chain's saturation (imrac.defaults)
 
 __all__ = [
     "ADAPTIVE",
@@ -375,7 +376,8 @@ def design_settings(cfg: GaitExperiment) -> DesignSettings:
     sensor chain)."""
     return DesignSettings(
         law="pd" if cfg.family == "amiri2023" else "pid", rate_hz=1.0 / cfg.dt,
-        stride_s=cfg.stride_s, amplitude=max(0.05, min(cfg.amplitude, 1.5)),
+        stride_s=cfg.stride_s,
+        amplitude=max(MIN_DESIGN_AMPLITUDE, min(cfg.amplitude, MAX_AMPLITUDE)),
         encoder_cpr=cfg.encoder_cpr, noise_std_rad=cfg.noise_std_rad,
         delay_samples=cfg.delay_samples, disturbance_nm=cfg.disturbance_nm,
     )  # fmt: skip

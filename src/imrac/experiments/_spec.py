@@ -22,6 +22,7 @@ import numpy as np
 from ..adaptive._mit import MITPD2023, MITPID2019, AdaptiveOptions
 from ..adaptive._reference import AdaptiveError, ReferenceModel
 from ..control._pid import PD, PID, ControllerError
+from ..defaults import MAX_SUPPLY_V, SUPPLY_V
 from ..errors import InputError
 from ..plants._joint import JointModel
 
@@ -51,7 +52,7 @@ OPTION_KEYS: tuple[str, ...] = ("normalised", "nu", "leakage", "dead_zone", "fre
 MAX_GAIN = 1e6
 MAX_RATE_HZ = 20_000.0
 MIN_RATE_HZ = 50.0
-MAX_V = 48.0
+MAX_V = MAX_SUPPLY_V
 
 
 class SpecError(InputError):
@@ -149,7 +150,7 @@ class ControllerSpec:
     models: Mapping[str, tuple[float, ...]]
     options: Mapping[str, Any] = field(default_factory=dict)
     derivative_filter_s: float = 2e-3
-    v_max: float = 12.0
+    v_max: float = SUPPLY_V
     name: str = ""
     provenance: Mapping[str, Any] = field(default_factory=dict)
 
@@ -414,7 +415,7 @@ class ControllerSpec:
             models={j: tuple(v) if isinstance(v, list) else v for j, v in models.items()},
             options=d.get("options", {}),
             derivative_filter_s=d.get("derivative_filter_s", 2e-3),
-            v_max=d.get("v_max", 12.0),
+            v_max=d.get("v_max", SUPPLY_V),
             name=str(d.get("name", "")),
             provenance=d.get("provenance", {}),
         )

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..defaults import SUPPLY_V
 from ..errors import DeviceError
 from ..plants._joint import JointModel
 from .protocol import NUM_MOTORS
@@ -292,7 +293,7 @@ class FirmwareInTheLoop(LockStep):
         supply_ripple: float = 0.01,
         seed: int = 0,
         counts_per_rev: int = 8192,
-        v_max: float = 12.0,
+        v_max: float = SUPPLY_V,
         harness: AvrHarness | None = None,
     ) -> None:
         super().__init__()

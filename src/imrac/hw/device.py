@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..defaults import SUPPLY_V
 from ..errors import InputError
 from ..plants._chain import voltage_to_pwm
 from .protocol import (
@@ -118,7 +119,7 @@ class Device:
         self,
         transport: Transport,
         counts_per_rev: int = 8192,
-        v_max: float = 12.0,
+        v_max: float = SUPPLY_V,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if counts_per_rev <= 0:

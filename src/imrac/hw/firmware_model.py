@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..defaults import SUPPLY_V
 from .protocol import (
     NUM_MOTORS,
     Command,
@@ -64,7 +65,7 @@ class FirmwareModel:
 
     watchdog_s: float = 0.05
     counts_per_rev: int = 8192
-    v_max: float = 12.0
+    v_max: float = SUPPLY_V
     estop: bool = False
     count_offset: list[int] = field(default_factory=lambda: [0] * NUM_MOTORS)
     _duty: tuple[int, ...] = field(default=(0,) * NUM_MOTORS, init=False)

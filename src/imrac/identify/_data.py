@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..defaults import SUPPLY_V
 from ..errors import InputError
 
 FloatArray = NDArray[np.float64]
@@ -75,7 +76,7 @@ class IdentificationData:
     t_s: FloatArray
     voltage_v: FloatArray
     angle_rad: FloatArray
-    v_max: float = 12.0
+    v_max: float = SUPPLY_V
 
     def __post_init__(self) -> None:
         arrays = {}
@@ -178,7 +179,7 @@ def _columns(header: list[str]) -> tuple[int, int | tuple[int, int], int, bool]:
 
 
 def parse_identification_csv(
-    text: str, *, v_max: float = 12.0, label: str = "CSV"
+    text: str, *, v_max: float = SUPPLY_V, label: str = "CSV"
 ) -> IdentificationData:
     """A record from CSV text: header ``t_s,voltage_v,angle_rad`` (or ``angle_deg``; or
     ``duty,direction`` for the voltage: ``duty`` 0–255, ``direction`` 1 = negative).
@@ -197,7 +198,7 @@ def parse_identification_csv(
 
 
 def read_identification_csv(
-    path: str | os.PathLike[str], *, v_max: float = 12.0, label: str | None = None
+    path: str | os.PathLike[str], *, v_max: float = SUPPLY_V, label: str | None = None
 ) -> IdentificationData:
     """A record from a CSV file, streamed: at most :data:`MAX_CSV_BYTES` and
     :data:`MAX_SAMPLES` rows are read, never the whole of a larger file.

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..defaults import SUPPLY_V
 from ._joint import PlantError
 
 FloatArray = NDArray[np.float64]
@@ -27,7 +28,7 @@ __all__ = [
 
 
 def voltage_to_pwm(
-    voltage: ArrayLike, v_max: float = 12.0, bits: int = 8
+    voltage: ArrayLike, v_max: float = SUPPLY_V, bits: int = 8
 ) -> tuple[IntArray, IntArray]:
     """Motor voltage -> (duty, direction) as the motor driver takes them.
 
@@ -60,7 +61,7 @@ def voltage_to_pwm(
 
 
 def pwm_to_voltage(
-    duty: IntArray | int, direction: IntArray | int, v_max: float = 12.0, bits: int = 8
+    duty: IntArray | int, direction: IntArray | int, v_max: float = SUPPLY_V, bits: int = 8
 ) -> FloatArray:
     """(duty, direction) -> average motor voltage in V (inverse of :func:`voltage_to_pwm`)."""
     full = (1 << bits) - 1
@@ -86,7 +87,7 @@ class ActuatorChain:
         PWM resolution (``None``: continuous voltage).  Requires ``v_max``.
     """
 
-    v_max: float | None = 12.0
+    v_max: float | None = SUPPLY_V
     pwm_bits: int | None = 8
 
     def __post_init__(self) -> None:

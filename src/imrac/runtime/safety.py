@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..defaults import MAX_SUPPLY_V, SUPPLY_V
 from ..errors import InputError
 from ..trajectories import DEFAULT_RANGE_OF_MOTION, RangeOfMotion
 
@@ -45,7 +46,7 @@ SAFETY_RANGES: dict[str, tuple[float, float, str]] = {
     # upper ends are where a protection would no longer protect (docs/user-guide.md, §9).
     "margin_rad": (1e-3, 0.35, "rad"),  # hard limit at most 20 degrees past the range of motion
     "soft_limit_s": (1e-3, 2.0, "s"),
-    "v_max": (0.1, 48.0, "V"),  # 12 V (the papers' supply) .. a 48 V driver
+    "v_max": (0.1, MAX_SUPPLY_V, "V"),  # 12 V (the papers' supply) .. a 48 V driver
     "slew_v_per_s": (1.0, 1e5, "V/s"),  # 0 to 12 V in no less than 0.12 ms
     "max_speed_rad_s": (0.1, 20.0, "rad/s"),  # gait peaks near 7 rad/s (knee swing)
     "watchdog_s": (1e-3, 0.5, "s"),  # the link timeout
@@ -124,7 +125,7 @@ class SafetyConfig:
     limits: RangeOfMotion = DEFAULT_RANGE_OF_MOTION
     margin_rad: float = 0.05
     soft_limit_s: float = 0.25
-    v_max: float = 12.0
+    v_max: float = SUPPLY_V
     slew_v_per_s: float = 12_000.0
     max_speed_rad_s: float = 10.0
     watchdog_s: float = 0.05

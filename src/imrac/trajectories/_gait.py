@@ -16,6 +16,7 @@ from importlib.resources import files
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from ..defaults import MAX_AMPLITUDE as _MAX_AMPLITUDE
 from ._trajectory import (
     DEFAULT_RANGE_OF_MOTION,
     FloatArray,
@@ -42,7 +43,7 @@ __all__ = [
 SPEED_CLASSES: tuple[str, ...] = ("VerySlow", "Slow", "Free", "Fast", "VeryFast")
 
 #: Largest accepted ``amplitude`` of :func:`gait_reference` (150 % of normal walking).
-MAX_AMPLITUDE = 1.5
+MAX_AMPLITUDE = _MAX_AMPLITUDE  # imrac.defaults
 
 #: Attribution of the packaged gait data (keep it with any copy or figure of the data).
 GAIT_DATA_SOURCE = (

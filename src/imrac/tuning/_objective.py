@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..control._factory import CONTROLLER_GAINS, make_controller
 from ..control._pid import MAX_GAIN
+from ..defaults import SUPPLY_V
 from ..errors import InputError
 from ..plants._batch import PlantBatch, as_plant_batch
 from ..plants._chain import ActuatorChain
@@ -145,7 +146,7 @@ class StepObjective:
     t_end: float = 10.0
     dt: float = 1e-3
     saturate: bool = False
-    v_max: float = 12.0
+    v_max: float = SUPPLY_V
     penalty: float = 1e6
     evaluations: int = field(default=0, init=False)
     _plants: PlantBatch = field(init=False, repr=False)

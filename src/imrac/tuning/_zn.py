@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control._pid import PD
+from ..defaults import SUPPLY_V
 from ..plants._batch import as_plant_batch
 from ..plants._chain import ActuatorChain, SensorChain
 from ..sim._closed_loop import ClosedLoop, sample_times
@@ -537,7 +538,7 @@ def relay_autotune(
         a0 = measure_oscillation(t, y, skip_s=duration_s / 4).amplitude[0]
         if not (np.isfinite(a0) and a0 > 0):
             raise TuningError("the 0.1 V relay probe produced no limit cycle")
-        amplitude_v = float(min(12.0, probe * target_amplitude_rad / a0))
+        amplitude_v = float(min(SUPPLY_V, probe * target_amplitude_rad / a0))
     times, y, u, dev = _relay_run(
         stepper, amplitude_v, hysteresis_rad, duration_s, reference_rad, max_angle_rad, sensor, rng
     )
