@@ -42,6 +42,13 @@ class CampaignResult:
     wall_s: float = 0.0
     executor: str = "local"
 
+    def plot(self) -> dict[str, Any]:
+        """``rms_hist`` and ``rms_box`` figures (:func:`imrac.plotting.campaign_figures`;
+        matplotlib imported only when called)."""
+        from ..plotting import campaign_figures
+
+        return campaign_figures(self)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (``imrac campaign --json``)."""
         out: dict[str, Any] = json_value(

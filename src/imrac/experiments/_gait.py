@@ -270,6 +270,13 @@ class GaitResult:
         """Largest applied voltage over all controllers and joints."""
         return float(max(np.nanmax(np.abs(r.voltage)) for r in self.records.values()))
 
+    def plot(self) -> Any:
+        """Angles and tracking errors, hip and knee (:func:`imrac.plotting.gait_tracking_figure`;
+        matplotlib is imported only when called)."""
+        from ..plotting import gait_tracking_figure
+
+        return gait_tracking_figure(self)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (``imrac experiment gait --json``)."""
         out: dict[str, Any] = json_value(

@@ -175,6 +175,13 @@ class IdentificationResult:
         a1, a2, a3, a4 = (float(x) for x in self.a)
         return JointModel(self.b, a1, a2, a3, a4, name=name)
 
+    def plot(self) -> Any:
+        """Measured vs simulated angle, voltage and residual autocorrelation
+        (:func:`imrac.plotting.identification_figure`; matplotlib imported only when called)."""
+        from ..plotting import identification_figure
+
+        return identification_figure(self)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready result (``imrac identify --json``)."""
         out: dict[str, Any] = json_value(

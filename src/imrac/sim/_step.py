@@ -112,6 +112,15 @@ class StepResponse:
             data["voltage_v"] = self.inputs.reshape(-1)
         return pd.DataFrame(data)
 
+    def plot(self, title: str = "") -> Any:
+        """A matplotlib figure of the response (:func:`imrac.plotting.step_figure`).
+
+        Imported only when called, as python-control's ``TimeResponseData.plot`` delegates
+        to ``timeplot``: the numerics never need matplotlib themselves."""
+        from ..plotting import step_figure
+
+        return step_figure([(title, self, list(self.labels))])
+
 
 def _controller_state_vec(state: PIDState) -> FloatArray:
     return np.stack([state.integral, state.prev_error, state.derivative], axis=-1)
