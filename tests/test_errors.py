@@ -93,3 +93,28 @@ def test_an_error_that_is_not_imracs_is_not_hidden() -> None:
 
     with pytest.raises(KeyError):
         _run(argparse.Namespace(func=command))
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda dt: __import__("imrac.control", fromlist=["x"]).PD(1.0, 0.1, dt=dt),
+        lambda dt: __import__("imrac.sim", fromlist=["x"]).sample_times(1.0, dt),
+        lambda dt: (
+            __import__("imrac.plants", fromlist=["x"])
+            .LegModel(
+                __import__("imrac.plants", fromlist=["x"]).virtual_leg(
+                    "amiri2023:hip", "amiri2023:knee"
+                )
+            )
+            .discretize(dt)
+        ),
+        lambda dt: __import__("imrac.hw.virtual", fromlist=["x"]).VirtualLeg(dt=dt),
+    ],
+)
+@pytest.mark.parametrize("dt", [0.0, -1e-3, float("nan"), float("inf"), "1ms"])
+def test_a_bad_period_is_one_kind_of_error_in_every_room(make: object, dt: object) -> None:
+    # "dt must be positive" was checked in many places with bare ValueErrors among the rooms'
+    # errors; now one check (imrac._checks.check_period) raising the room's InputError.
+    with pytest.raises(InputError, match="dt must be"):
+        make(dt)  # type: ignore[operator]

@@ -15,7 +15,7 @@ ROOT = Path(imrac.__file__).resolve().parent
 NUMERICS = {"plants", "sim", "control", "adaptive", "tuning", "metrics", "stability",
             "trajectories", "identify"}  # fmt: skip
 ORCHESTRATION = {"experiments"}
-UNDER_EVERY_ROOM = {"errors", "defaults", "_jitcache"}
+UNDER_EVERY_ROOM = {"errors", "defaults", "_checks", "_jitcache"}
 
 
 def _room(module: str) -> str:

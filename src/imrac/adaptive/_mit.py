@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import check_period
 from ..control._kernels import (
     MIT2019_CODE,
     MIT2023_CODE,
@@ -213,8 +214,7 @@ class _MITBase:
             raise AdaptiveError("initial gains must be finite")
         object.__setattr__(self, "initial_gains", g0)
         object.__setattr__(self, "rates", _check_positive_vector("adaptation gains", self.rates, n))
-        if not (np.isfinite(self.dt) and self.dt > 0):
-            raise AdaptiveError(f"control period dt must be positive, got {self.dt!r}")
+        object.__setattr__(self, "dt", check_period(self.dt, AdaptiveError))
         if abs(self.reference.dt - self.dt) > 1e-12:
             raise AdaptiveError("reference model and controller have different periods")
         for bound in (self.options.lower, self.options.upper):

@@ -8,6 +8,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import check_period
 from ..errors import InputError
 from ..plants._batch import as_plant_batch
 from ..sim._lti import poly_add, poly_mul, tf_realisation, zoh
@@ -67,8 +68,7 @@ class DiscreteFilter:
             raise AdaptiveError("a reference model or filter must be strictly proper")
         if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
             raise AdaptiveError("reference model coefficients must be finite")
-        if not (np.isfinite(self.dt) and self.dt > 0):
-            raise AdaptiveError(f"filter period must be positive, got {self.dt!r}")
+        check_period(self.dt, AdaptiveError, "filter period dt")
         object.__setattr__(self, "num", num)
         object.__setattr__(self, "den", den)
         A, B, C = tf_realisation(num[None, :], den[None, :])

@@ -15,6 +15,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import check_period
 from ..defaults import SUPPLY_V
 from ..errors import InputError
 from ._kernels import PID_CODE, pid_core, pid_core_batch
@@ -365,8 +366,7 @@ def _align(gain: FloatArray, signal: FloatArray) -> FloatArray:
 
 
 def _check_timing(dt: float, filter_s: float, u_max: float | None) -> None:
-    if not (np.isfinite(dt) and dt > 0):
-        raise ControllerError(f"control period dt must be positive, got {dt!r}")
+    check_period(dt, ControllerError)
     if not (np.isfinite(filter_s) and filter_s >= 0):
         raise ControllerError(f"derivative filter time constant must be >= 0, got {filter_s!r}")
     if u_max is not None and not (np.isfinite(u_max) and u_max > 0):

@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import check_period
+from ..errors import InputError
 from ..plants._joint import JointModel, preset_family
 from ..plants._leg import Exoskeleton, virtual_leg
 from .firmware_model import FirmwareModel
@@ -57,8 +59,7 @@ class VirtualLeg:
             raise ValueError(f"supply_ripple must be in [0, 0.5], got {supply_ripple!r}")
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-        if not (np.isfinite(dt) and 0 < dt <= 0.1):
-            raise ValueError(f"dt must be in (0, 0.1] s, got {dt!r}")
+        dt = check_period(dt, InputError, "dt", at_most=0.1)
         models = {**preset_family(family), **(models or {})}
         self._stepper = Exoskeleton(virtual_leg(models["hip"], models["knee"])).discretize(dt)
         self.dt = float(dt)

@@ -34,6 +34,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._checks import check_period
 from ._joint import FloatArray, JointModel, PlantError, as_joint_model
 from ._leg_kernel import leg_rhs, leg_rk4
 from ._physical import (
@@ -313,9 +314,7 @@ class LegModel:
 
 
 def _check_dt(dt: float) -> float:
-    value = float(dt)
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
+    value = check_period(dt, PlantError, "time step dt")
     return value
 
 

@@ -13,6 +13,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._checks import check_period
 from ..control._pid import LinearController
 from ..errors import InputError
 from ..metrics._step import trapezoid_weights
@@ -34,8 +35,7 @@ class SimulationError(InputError):
 
 def sample_times(t_end: float, dt: float) -> FloatArray:
     """Sample grid ``0, dt, 2 dt, ...`` up to and including ``t_end`` (within dt/1e6)."""
-    if not (np.isfinite(dt) and dt > 0):
-        raise SimulationError(f"time step dt must be positive, got {dt!r}")
+    dt = check_period(dt, SimulationError, "time step dt")
     if not (np.isfinite(t_end) and t_end > 0):
         raise SimulationError(f"horizon t_end must be positive, got {t_end!r}")
     if dt > t_end:

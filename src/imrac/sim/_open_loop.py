@@ -12,6 +12,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import check_period
+from ._closed_loop import SimulationError
 from ._lti import tf_realisation, zoh
 
 FloatArray = NDArray[np.float64]
@@ -66,8 +68,7 @@ def simulate_open_loop(num: ArrayLike, den: ArrayLike, u: ArrayLike, dt: float) 
     >>> [round(float(v), 6) for v in y[0]]
     [0.0, 0.393469, 0.632121, 0.77687]
     """
-    if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be positive, got {dt!r}")
+    dt = check_period(dt, SimulationError, "time step dt")
     d = np.atleast_2d(np.asarray(den, dtype=float))
     b = np.atleast_2d(np.asarray(num, dtype=float))
     N = max(d.shape[0], b.shape[0])

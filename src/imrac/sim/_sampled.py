@@ -14,10 +14,12 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from .._checks import check_period
 from ..control._pid import StatefulController
 from ..metrics._tracking import TrackingMetrics, tracking_metrics
 from ..plants._batch import PlantBatch, as_plant_batch
 from ..plants._chain import ActuatorChain, SensorChain
+from ._closed_loop import SimulationError
 from ._lti import zoh
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -70,8 +72,7 @@ class ZOHPlant:
     n_joints = 1
 
     def __init__(self, plants: object, dt: float, torque_num: FloatArray | None = None) -> None:
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"control period dt must be positive, got {dt!r}")
+        dt = check_period(dt, SimulationError)
         self.plants: PlantBatch = as_plant_batch(plants)
         self.dt = float(dt)
         A, B, _ = self.plants.state_space()

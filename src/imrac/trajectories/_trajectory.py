@@ -15,6 +15,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import check_period
 from ..errors import InputError
 
 FloatArray = NDArray[np.float64]
@@ -192,9 +193,7 @@ class Trajectory:
     description: str = field(default="")
 
     def __post_init__(self) -> None:
-        dt = float(self.dt)
-        if not (math.isfinite(dt) and dt > 0):
-            raise TrajectoryError(f"control period dt must be positive, got {self.dt!r}")
+        dt = check_period(self.dt, TrajectoryError)
         object.__setattr__(self, "dt", dt)
         names = ("time", "hip_rad", "knee_rad", "hip_vel_rad_s", "knee_vel_rad_s")
         arrays = {n: _readonly(n, getattr(self, n)) for n in names}

@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from .._checks import check_period
 from ..control._pid import PD
 from ..defaults import SUPPLY_V
 from ..plants._batch import as_plant_batch
@@ -336,8 +337,7 @@ class RelayController:
             raise TuningError(f"relay amplitude must be positive, got {self.amplitude_v!r}")
         if not (np.isfinite(self.hysteresis_rad) and self.hysteresis_rad >= 0):
             raise TuningError(f"relay hysteresis must be >= 0, got {self.hysteresis_rad!r}")
-        if not (np.isfinite(self.dt) and self.dt > 0):
-            raise TuningError(f"control period must be positive, got {self.dt!r}")
+        check_period(self.dt, TuningError)
 
     def initial_state(self, shape: tuple[int, ...]) -> RelayState:
         """Start pushing in the positive direction."""
