@@ -391,3 +391,22 @@ def test_a_writer_started_ahead_records_the_same_session(tmp_path: Path) -> None
     third = SessionRecorder(db, META, writer=dead)
     third.append(_sample(0))
     assert third.close("completed", {}).stored_samples == 1
+
+
+def test_a_session_says_how_it_ended(tmp_path: Path) -> None:
+    from imrac.store import session_outcome
+
+    db = str(tmp_path / "ends.db")
+    done = SessionRecorder(db, META)
+    done.close("completed", {"faults": []})
+    stopped = SessionRecorder(db, META)
+    stopped.close("fault", {"faults": [{"t_s": 0.2, "cause": "emergency stop: stop request"}]})
+    cut = SessionRecorder(db, META)
+    cut._proc.kill()  # the process gone before its outcome was written
+    cut._proc.join()
+    rows = {r["id"]: r["outcome"] for r in list_sessions(db)}
+    assert rows == {done.session_id: "completed", stopped.session_id: "estop",
+                    cut.session_id: "unfinished"}  # fmt: skip
+    assert session_outcome("fault", [{"cause": "overspeed left knee"}]) == "fault"
+    assert session_outcome("no_device", None) == "fault"
+    assert session_outcome("stopped", []) == "stopped"

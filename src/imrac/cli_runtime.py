@@ -560,12 +560,12 @@ def _cmd_sessions(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(json_value(rows), indent=2))
         return 0
-    print(f"{'id':>4} {'controller':<10} {'device':<24} {'samples':>8}  final state")
+    print(f"{'id':>4} {'controller':<10} {'device':<24} {'samples':>8}  outcome")
     for r in rows:
-        # A session with no outcome was cut off (the process killed, its disk full).
-        state = r["final_state"] or "unfinished"
+        # A session with no outcome was cut off (the process killed, its disk full):
+        # "unfinished", in the table and in --json's "outcome".
         print(f"{r['id']:>4} {r['controller']:<10} {r['device'][:24]:<24} {r['samples']:>8}  "
-              f"{state}")  # fmt: skip
+              f"{r['outcome']}")  # fmt: skip
     return 0
 
 

@@ -4,11 +4,19 @@ The runtime writes it (:class:`SessionRecorder`); the clinician interface and
 ``imrac sessions`` / ``imrac export`` read it.
 """
 
-from ._export import export_session, list_sessions, load_session, write_session
+from ._export import (
+    OUTCOMES,
+    export_session,
+    list_sessions,
+    load_session,
+    session_outcome,
+    write_session,
+)
 from ._recorder import RecordSummary, SessionRecorder, SessionWriter, append_event
 from ._schema import SAMPLE_COLUMNS, StoreError, engine_for
 
 __all__ = [
+    "OUTCOMES",
     "SAMPLE_COLUMNS",
     "RecordSummary",
     "SessionRecorder",
@@ -19,5 +27,6 @@ __all__ = [
     "export_session",
     "list_sessions",
     "load_session",
+    "session_outcome",
     "write_session",
 ]

@@ -23,11 +23,36 @@ from ._schema import (
     sessions,
 )
 
-__all__ = ["export_session", "list_sessions", "load_session", "write_session"]
+__all__ = [
+    "OUTCOMES",
+    "export_session",
+    "list_sessions",
+    "load_session",
+    "session_outcome",
+    "write_session",
+]
 
 
 def _not_a_store(db: str, exc: Exception) -> StoreError:
     return StoreError(f"{db} is not an imrac session store ({_first_line(exc)})")
+
+
+OUTCOMES = ("completed", "stopped", "estop", "fault", "error", "unfinished")
+
+
+def session_outcome(final_state: str | None, faults: list[dict[str, Any]] | None) -> str:
+    """How a recorded session ended: ``completed``, ``stopped``, ``estop``, ``fault``,
+    ``error``, or ``unfinished`` (the record has no outcome: the process was killed, the
+    machine lost power, its disk filled before the end)."""
+    if final_state is None:
+        return "unfinished"
+    if final_state == "fault" and any(
+        str(f.get("cause", "")).startswith("emergency stop") for f in faults or []
+    ):
+        return "estop"
+    if final_state in OUTCOMES:
+        return final_state
+    return "fault" if final_state == "no_device" else "error"
 
 
 def list_sessions(
@@ -62,6 +87,7 @@ def list_sessions(
         d["settings"] = json.loads(d["settings"]) if d.get("settings") else None
         d["gain_names"] = json.loads(d["gain_names"]) if d.get("gain_names") else []
         d["samples"] = int(counts.get(d["id"], 0))
+        d["outcome"] = session_outcome(d.get("final_state"), (d["report"] or {}).get("faults"))
         out.append(d)
     return out
 

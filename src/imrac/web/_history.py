@@ -10,7 +10,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["MIN_METRIC_STRIDES", "PLAIN_OUTCOME", "outcome_of", "summarize"]
+from ..store import session_outcome
+
+__all__ = ["MIN_METRIC_STRIDES", "PLAIN_OUTCOME", "summarize"]
 
 JOINTS = ("left_hip", "left_knee", "right_hip", "right_knee")
 MIN_METRIC_STRIDES = 1.0
@@ -26,20 +28,6 @@ PLAIN_OUTCOME = {
     "error": "The session did not start",
 }
 """What a patient reads about a session's end (never the raw fault text)."""
-
-
-def outcome_of(final_state: str | None, faults: list[dict[str, Any]] | None) -> str:
-    """``completed``, ``stopped``, ``estop``, ``fault``, ``error`` or ``unfinished`` (the record
-    has no outcome: the process was killed or the machine lost power)."""
-    if final_state is None:
-        return "unfinished"
-    if final_state == "fault" and any(
-        str(f.get("cause", "")).startswith("emergency stop") for f in faults or []
-    ):
-        return "estop"
-    if final_state in PLAIN_OUTCOME:
-        return final_state
-    return "fault" if final_state == "no_device" else "error"
 
 
 def _finite(x: Any) -> float | None:
@@ -60,7 +48,7 @@ def summarize(row: dict[str, Any], *, for_patient: bool = False) -> dict[str, An
     rep = row.get("report") or {}
     settings = row.get("settings") or {}
     faults = list(rep.get("faults") or [])
-    outcome = outcome_of(row.get("final_state"), faults)
+    outcome = row.get("outcome") or session_outcome(row.get("final_state"), faults)
     rate = _finite(row.get("rate_hz")) or 1000.0
     n = int(row.get("samples") or 0)
     duration = _finite(rep.get("duration_s"))
