@@ -105,3 +105,30 @@ def test_a_result_plots_itself_through_plotting() -> None:
         from imrac.plotting import close_figure
 
         close_figure(fig)
+
+
+# The CLI modules and reproduce still reach into private modules; they are being rebuilt as
+# packages (issue 17: imrac/cli/, imrac/reproduce/), which will take these off the list.
+PENDING = {"imrac.cli", "imrac.cli_campaign", "imrac.cli_design", "imrac.cli_experiment",
+           "imrac.cli_identify", "imrac.cli_runtime", "imrac.cli_web",
+           "imrac.reproduce"}  # fmt: skip
+
+
+def test_adapters_use_the_other_packages_public_faces() -> None:
+    checked, wrong = 0, []
+    for path in sorted(ROOT.rglob("*.py")):
+        rel = path.relative_to(ROOT).with_suffix("").parts
+        module = ".".join(("imrac", *rel)).removesuffix(".__init__")
+        package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+        room = _room(module)
+        if not room.startswith("adapter") or module in PENDING:
+            continue
+        for target, line, _func in _imports(path, package):
+            parts = target.split(".")
+            if len(parts) < 3 or parts[1] == module.split(".")[1]:
+                continue  # the package itself, or its own modules
+            checked += 1
+            if any(p.startswith("_") for p in parts[2:]):
+                wrong.append(f"{module}:{line} imports {target}")
+    assert checked > 15
+    assert wrong == [], "\n".join(wrong)

@@ -17,12 +17,18 @@ from numpy.typing import NDArray
 
 from ..defaults import MAX_AMPLITUDE
 from ..errors import InputError
-from ..experiments._gait import CONTROLLERS, JOINTS, GaitExperiment, joint_controllers
-from ..plants._chain import ActuatorChain, SensorChain
-from ..plants._joint import preset_family
-from ..plants._leg import PHYSICAL_PARAMETERS, LegModel, LegParams, scale_leg, virtual_leg
-from ..sim._sampled import ZOHPlant
-from ..sim._stats import TrackingStats, leg_tracking_stats, tracking_stats
+from ..experiments import CONTROLLERS, JOINTS, GaitExperiment, joint_controllers
+from ..plants import (
+    PHYSICAL_PARAMETERS,
+    ActuatorChain,
+    LegModel,
+    LegParams,
+    SensorChain,
+    preset_family,
+    scale_leg,
+    virtual_leg,
+)
+from ..sim import TrackingStats, ZOHPlant, leg_tracking_stats, tracking_stats
 from ..trajectories import gait_reference
 
 FloatArray = NDArray[np.float64]

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .._outputs import atomic_output, atomic_write_text
-from ..metrics._json import json_value
+from ..metrics import json_value
 from ._core import CampaignError, CampaignSpec, chunk_seed, run_chunk, summarise
 
 __all__ = ["CampaignResult", "run_campaign"]

@@ -12,6 +12,7 @@ from ._design import (
 )
 from ._gait import (
     CONTROLLERS,
+    JOINTS,
     PAPER_INITIAL_GAINS,
     ExperimentError,
     GaitExperiment,
@@ -30,6 +31,7 @@ from ._spec import LAWS, SPEC_VERSION, ControllerSpec, JointSpec, SpecError, mod
 __all__ = [
     "CONTROLLERS",
     "DESIGN_METHODS",
+    "JOINTS",
     "LAWS",
     "PAPER_INITIAL_GAINS",
     "SPEC_VERSION",

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..defaults import SUPPLY_V
 from ..errors import DeviceError
-from ..plants._joint import JointModel
+from ..plants import JointModel
 from .protocol import NUM_MOTORS
 from .virtual import LockStep, VirtualLeg
 

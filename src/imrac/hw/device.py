@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..defaults import SUPPLY_V
 from ..errors import InputError
-from ..plants._chain import voltage_to_pwm
+from ..plants import voltage_to_pwm
 from .protocol import (
     NUM_MOTORS,
     Command,
@@ -46,7 +46,7 @@ from .transport import (
 from .virtual import VirtualExoskeleton
 
 if TYPE_CHECKING:
-    from ..plants._joint import JointModel
+    from ..plants import JointModel
 
 FloatArray = NDArray[np.float64]
 

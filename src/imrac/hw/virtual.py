@@ -18,8 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._checks import check_period
 from ..errors import InputError
-from ..plants._joint import JointModel, preset_family
-from ..plants._leg import Exoskeleton, virtual_leg
+from ..plants import Exoskeleton, JointModel, preset_family, virtual_leg
 from .firmware_model import FirmwareModel
 from .protocol import FrameReader, ProtocolError, Tick, decode, encode
 

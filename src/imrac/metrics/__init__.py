@@ -1,5 +1,6 @@
 """Step and tracking metrics (pure numerics)."""
 
+from ._json import dataclass_to_dict, json_value
 from ._running import RunningPercentiles, RunningTracking
 from ._step import IntegralCriteria, StepInfo, integral_criteria, step_info, trapezoid_weights
 from ._tracking import TrackingMetrics, tracking_metrics
@@ -10,7 +11,9 @@ __all__ = [
     "RunningTracking",
     "StepInfo",
     "TrackingMetrics",
+    "dataclass_to_dict",
     "integral_criteria",
+    "json_value",
     "step_info",
     "tracking_metrics",
     "trapezoid_weights",

@@ -36,8 +36,7 @@ from ..hw.device import Device, Measurement
 from ..hw.protocol import JOINTS, NUM_MOTORS
 from ..hw.protocol import Fault as McuFault
 from ..hw.transport import LinkError
-from ..metrics import RunningPercentiles, RunningTracking
-from ..metrics._json import json_value
+from ..metrics import RunningPercentiles, RunningTracking, json_value
 from .clock import (
     Clock,
     ClockError,

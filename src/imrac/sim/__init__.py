@@ -10,6 +10,7 @@ from ._closed_loop import (
 )
 from ._open_loop import simulate_open_loop
 from ._sampled import LinearJoints, LoopRecord, PlantStepper, ZOHPlant, simulate_loop
+from ._stats import TrackingStats, leg_tracking_stats, tracking_stats
 from ._step import (
     MAX_PROBED_DELAY,
     SampledMargins,
@@ -29,8 +30,10 @@ __all__ = [
     "SampledMargins",
     "SimulationError",
     "StepResponse",
+    "TrackingStats",
     "ZOHPlant",
     "closed_loop",
+    "leg_tracking_stats",
     "sample_times",
     "sampled_loop_margins",
     "sampled_loop_poles",
@@ -38,4 +41,5 @@ __all__ = [
     "simulate_open_loop",
     "step_costs",
     "step_response",
+    "tracking_stats",
 ]

@@ -13,7 +13,7 @@ from ._export import (
     write_session,
 )
 from ._recorder import RecordSummary, SessionRecorder, SessionWriter, append_event
-from ._schema import SAMPLE_COLUMNS, StoreError, engine_for
+from ._schema import SAMPLE_COLUMNS, StoreError, engine_for, metadata
 
 __all__ = [
     "OUTCOMES",
@@ -27,6 +27,7 @@ __all__ = [
     "export_session",
     "list_sessions",
     "load_session",
+    "metadata",
     "session_outcome",
     "write_session",
 ]

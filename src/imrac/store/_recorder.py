@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from sqlalchemy import insert, update
 
-from ..metrics._json import json_value
+from ..metrics import json_value
 from ..runtime.loop import Sample
 from ._schema import (
     SAMPLE_COLUMNS,

@@ -9,7 +9,7 @@ from typing import Any
 from sqlalchemy import Boolean, Float, ForeignKey, Index, Integer, String, Text
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-from ..store._schema import metadata
+from ..store import metadata
 
 __all__ = ["Base", "Design", "LoginAttempt", "Patient", "User", "WebSession"]
 
