@@ -1,10 +1,23 @@
-"""End to end in a real headless Chromium (Debian's, driven by Playwright; no browser download):
-log in, create a patient, run a virtual session, watch the plot update, press the emergency
-stop, check the motors were at zero within a control period, find the session in the history."""
+"""End to end in a real headless Chromium (Debian's, driven by Playwright; no browser download),
+beside ``stress-ng --cpu 2`` (both cores busy) on the virtual exoskeleton's simulated time:
+
+- the clinic at 1280 px and on a 768 px tablet (no sideways scrolling): log in, keyboard reach
+  of the e-stop and Start, create patients, archive one (confirmed, undone), run a session,
+  the live plots (time axis, both legs, desired and range-of-motion limits, text alternatives,
+  degrees only), pause, emergency stop while paused (click to zero duty within a control period
+  + 50 ms), the session summary and the history, and the patient's own plain-language view;
+- the emergency stop while the session is still starting: nothing ever moves;
+- the live view over 60 s: >= 20 updates/s, no duplicate and no missing sample, then the
+  emergency stop while running, timed.
+
+Screenshots of each state go to ``test-artifacts/``."""
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
+import re
 import shutil
 import socket
 import sqlite3
@@ -13,18 +26,28 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
-ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+ROOT = Path(__file__).resolve().parent.parent
+ARTIFACTS = ROOT / "test-artifacts"
+# The server runs this checkout's package (a worktree beside an editable install included).
+ENV = {
+    **os.environ, "OPENBLAS_NUM_THREADS": "1",
+    "PYTHONPATH": os.environ.get("PYTHONPATH") or str(ROOT / "src"),
+}  # fmt: skip
 # Clicking Start until the page says "running" is the session's start-up: the settings go to
 # the standby process the server started with itself, which opens the device and the record
 # (docs/web.md, "Start-up"; measured on a 2-core machine: 1.4-1.7 s quiet, 2.3-7.6 s beside
 # `stress-ng --cpu 2`, the higher figures when the first session catches the standby still
 # warming up).  Playwright's default 5 s is below the loaded figures; 30 s leaves ~4x margin.
 STARTUP_TIMEOUT_MS = 30_000
+PASSWORD = "e2e-password-1"
+CONTROL_PERIOD_S = 1e-3  # imrac serve's loop at 1 kHz
+ESTOP_BUDGET_S = CONTROL_PERIOD_S + 0.050  # issue #16: one control period + 50 ms
+LIVE_STATES = "['starting', 'running', 'paused', 'stopping']"
 
 
 def _descendants(pid: int) -> set[int]:
@@ -58,6 +81,14 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def _add_user(db: Path, name: str, role: str, patient_id: int | None = None) -> None:
+    extra = [] if patient_id is None else ["--patient-id", str(patient_id)]
+    subprocess.run(
+        [sys.executable, "-m", "imrac", "user", "add", name, "--role", role, "--db", str(db),
+         *extra], input=PASSWORD + "\n", text=True, check=True, env=ENV,
+    )  # fmt: skip
+
+
 @pytest.fixture
 def server(tmp_path: Path) -> Iterator[tuple[str, Path]]:
     # numba's on-disk cache first: on a fresh checkout compiling the loop's kernels is a one-time
@@ -68,10 +99,7 @@ def server(tmp_path: Path) -> Iterator[tuple[str, Path]]:
          "_warm_up(queue.Queue(), strict=True)"], check=True, env=ENV, timeout=600,
     )  # fmt: skip
     db = tmp_path / "e2e.db"
-    subprocess.run(
-        [sys.executable, "-m", "imrac", "user", "add", "physio", "--role", "physiotherapist",
-         "--db", str(db)], input="e2e-password-1\n", text=True, check=True, env=ENV,
-    )  # fmt: skip
+    _add_user(db, "physio", "physiotherapist")
     port = _free_port()
     p = subprocess.Popen(
         [sys.executable, "-m", "imrac", "serve", "--port", str(port), "--db", str(db)],
@@ -103,63 +131,358 @@ def server(tmp_path: Path) -> Iterator[tuple[str, Path]]:
     assert not left, f"processes left behind by imrac serve: {sorted(left)}"
 
 
-def test_browser_session_with_emergency_stop(server: tuple[str, Path]) -> None:
-    from playwright.sync_api import expect, sync_playwright
+@pytest.fixture
+def both_cores_busy() -> Iterator[None]:
+    """``stress-ng --cpu 2`` beside the test (issue #16's measurement conditions)."""
+    stress = shutil.which("stress-ng")
+    assert stress, "stress-ng is needed for the measurements under load (scripts/test installs it)"
+    p = subprocess.Popen([stress, "--cpu", "2", "--timeout", "900", "--quiet"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    time.sleep(0.5)
+    assert p.poll() is None, "stress-ng did not start"
+    yield
+    below = _descendants(p.pid)
+    p.terminate()
+    try:
+        p.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait(timeout=10)
+    for c in below:  # its workers, should any outlive the parent's SIGTERM handling
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(c, 9)
 
-    url, db = server
-    assert Path(CHROMIUM).exists(), "Debian's chromium is needed (.ci/run installs it)"
+
+@contextlib.contextmanager
+def _browser() -> Iterator[Any]:
+    from playwright.sync_api import sync_playwright
+
+    assert Path(CHROMIUM).exists(), "Debian's chromium is needed (scripts/test installs it)"
     ARTIFACTS.mkdir(exist_ok=True)
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
                                      args=["--no-sandbox"])  # fmt: skip
-        page = browser.new_page(viewport={"width": 1200, "height": 1400})
-        page.goto(url)
-        page.fill("input[name=username]", "physio")
-        page.fill("input[name=password]", "e2e-password-1")
-        page.click("#login-form button[type=submit]")
-        expect(page.locator("#physio-view")).to_be_visible()
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+def _page(browser: Any, width: int) -> Any:
+    page = browser.new_page(viewport={"width": width, "height": 1000})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.imrac_errors = errors  # checked by _no_page_errors
+    return page
+
+
+def _no_page_errors(page: Any) -> None:
+    # A refused resource (CSP) or a script error shows here; a 4xx/5xx answer the page handles
+    # (e.g. no session yet) is logged by Chromium as "Failed to load resource".
+    bad = [e for e in page.imrac_errors if "Failed to load resource" not in e]
+    assert not bad, bad
+
+
+def _shot(page: Any, name: str) -> None:
+    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
+
+
+def _no_sideways_scroll(page: Any) -> None:
+    sw, iw = page.evaluate("[document.documentElement.scrollWidth, window.innerWidth]")
+    assert sw <= iw, f"the page scrolls sideways: {sw} px wide in a {iw} px window"
+
+
+def _no_rad(page: Any) -> None:
+    text = page.evaluate("document.body.innerText")
+    assert not re.search(r"\brad\b", text), "the page shows 'rad': degrees everywhere"
+
+
+def _login(page: Any, url: str, user: str) -> None:
+    from playwright.sync_api import expect
+
+    page.goto(url)
+    page.fill("input[name=username]", user)
+    page.fill("input[name=password]", PASSWORD)
+    page.click("#login-form button[type=submit]")
+    expect(page.locator("#estop")).to_be_visible()
+
+
+def _create_patient(page: Any, name: str, record: str, notes: str = "") -> None:
+    from playwright.sync_api import expect
+
+    details = page.locator("#new-patient")
+    if details.get_attribute("open") is None:
         page.click("#new-patient summary")
-        page.fill("#patient-form input[name=name]", "Grace")
-        page.click("#patient-form button[type=submit]")
-        expect(page.locator("#patients li").first).to_contain_text("Grace")
-        page.screenshot(path=str(ARTIFACTS / "1-patient.png"))
-        page.fill("#session-form input[name=duration_s]", "10")
-        with page.expect_response(
-            lambda r: r.url.endswith("/api/sessions") and r.request.method == "POST",
-            timeout=STARTUP_TIMEOUT_MS,
-        ) as started:
-            page.click("#start")
-        expect(page.locator("#message")).to_contain_text("running", timeout=STARTUP_TIMEOUT_MS)
-        # It ran in the process the server had prepared, not in one spawned on the click.
-        assert started.value.json()["standby"] in ("ready", "warming"), started.value.json()
-        # The plot updates: the live feed keeps arriving.
-        page.wait_for_function("window.imracLive && window.imracLive.n > 10", timeout=15000)
-        n1 = page.evaluate("window.imracLive.n")
-        page.wait_for_timeout(600)
-        n2 = page.evaluate("window.imracLive.n")
-        assert n2 > n1
-        page.screenshot(path=str(ARTIFACTS / "2-live.png"))
-        page.click("#estop")
-        expect(page.locator("#fault")).to_contain_text("EMERGENCY STOP")
-        page.wait_for_function("window.imracLive && window.imracLive.running === false",
-                               timeout=15000)  # fmt: skip
-        expect(page.locator("#fault")).to_contain_text("emergency stop")
-        page.screenshot(path=str(ARTIFACTS / "3-estop.png"))
-        expect(page.locator("#history tbody tr")).to_have_count(1, timeout=10000)
-        expect(page.locator("#history tbody tr").first).to_contain_text("fault")
-        page.screenshot(path=str(ARTIFACTS / "4-history.png"))
-        browser.close()
-    # The motors: from the period the e-stop was seen, every recorded voltage is zero.
+    page.fill("#patient-form input[name=name]", name)
+    page.fill("#patient-form input[name=record_number]", record)
+    page.fill("#patient-form input[name=date_of_birth]", "1950-03-14")
+    page.fill("#patient-form textarea[name=notes]", notes)
+    page.click("#patient-form button[type=submit]")
+    expect(page.locator("#patients li", has_text=name)).to_have_count(1)
+
+
+def _state(page: Any) -> str:
+    return str(page.evaluate("window.imracLive.state"))
+
+
+def _wait_state(page: Any, state: str, timeout_ms: int = 15_000) -> None:
+    page.wait_for_function(f"window.imracLive && window.imracLive.state === '{state}'",
+                           timeout=timeout_ms)  # fmt: skip
+
+
+def _start(page: Any, duration_s: float) -> dict[str, Any]:
+    """Click Start; Start is disabled until the server has answered. The server's answer."""
+    from playwright.sync_api import expect
+
+    page.fill("#session-form input[name=duration_s]", str(duration_s))
+    with page.expect_response(
+        lambda r: r.url.endswith("/api/sessions") and r.request.method == "POST",
+        timeout=STARTUP_TIMEOUT_MS,
+    ) as started:
+        page.click("#start")
+        expect(page.locator("#start")).to_be_disabled()
+        expect(page.locator("#session-state")).to_have_attribute("data-state", "starting")
+    answer = started.value.json()
+    assert started.value.status == 201, answer
+    return dict(answer)
+
+
+def _estop_latency(page: Any) -> float:
+    """Press the e-stop; seconds from the click to the loop commanding zero duty."""
+    page.click("#estop")
+    page.wait_for_function("window.imracLive.estop && window.imracLive.estop.acted_epoch",
+                           timeout=15_000)  # fmt: skip
+    live = page.evaluate("window.imracLive")
+    assert live["estopClickEpoch"], live
+    return float(live["estop"]["acted_epoch"]) - float(live["estopClickEpoch"])
+
+
+def _record(db: Path, session_id: int) -> tuple[list[tuple[Any, ...]], list[tuple[Any, ...]]]:
     con = sqlite3.connect(db)
-    t_fault = con.execute(
-        "SELECT t_s FROM events WHERE kind = 'fault' AND cause LIKE 'emergency stop%'"
-    ).fetchone()[0]
+    events = con.execute(
+        "SELECT t_s, kind, cause FROM events WHERE session_id = ? ORDER BY id", (session_id,)
+    ).fetchall()
     rows = con.execute(
         "SELECT t_s, voltage_left_hip_v, voltage_left_knee_v, voltage_right_hip_v, "
-        "voltage_right_knee_v FROM samples ORDER BY k"
+        "voltage_right_knee_v FROM samples WHERE session_id = ? ORDER BY k", (session_id,)
     ).fetchall()
     con.close()
+    return events, rows
+
+
+@pytest.mark.parametrize("width", [1280, 768])
+def test_clinic(server: tuple[str, Path], both_cores_busy: None, width: int) -> None:
+    from playwright.sync_api import expect
+
+    url, db = server
+    tag = f"{width}px"
+    with _browser() as browser:
+        page = _page(browser, width)
+        page.goto(url)
+        _no_sideways_scroll(page)
+        _shot(page, f"{tag}-1-login")
+        _login(page, url, "physio")
+        expect(page.locator("#physio-view")).to_be_visible()
+        _create_patient(page, "Grace Hopper", "R-1001", notes="CONFIDENTIAL-NOTE knee surgery")
+        _create_patient(page, "Ada Lovelace", "R-1002")
+        expect(page.locator("#patients li", has_text="R-1001")).to_contain_text("1950-03-14")
+
+        # Archiving is confirmed, and can be undone.
+        ada = page.locator("#patients li", has_text="Ada Lovelace")
+        ada.locator("button.archive").click()
+        expect(page.locator("#confirm")).to_be_visible()
+        expect(page.locator("#confirm-text")).to_contain_text("Ada Lovelace")
+        _shot(page, f"{tag}-2-archive-confirm")
+        page.click("#confirm-cancel")
+        expect(ada).to_have_count(1)
+        ada.locator("button.archive").click()
+        page.click("#confirm-ok")
+        expect(page.locator("#patients li", has_text="Ada Lovelace")).to_have_count(0)
+        expect(page.locator("#undo")).to_be_visible()
+        _shot(page, f"{tag}-3-archived-undo")
+        page.click("#undo-button")
+        expect(page.locator("#patients li", has_text="Ada Lovelace")).to_have_count(1)
+        page.locator("#patients li", has_text="Grace Hopper").locator("button.pick").click()
+        expect(page.locator("#selected-patient")).to_contain_text("Grace Hopper")
+        _no_sideways_scroll(page)
+        _shot(page, f"{tag}-4-patients")
+
+        # Keyboard: the e-stop and Start are reachable by Tab, with a visible focus ring.
+        page.evaluate("document.activeElement && document.activeElement.blur()")
+        page.mouse.click(1, 999)
+        reached: dict[str, str] = {}
+        for _ in range(80):
+            page.keyboard.press("Tab")
+            el = page.evaluate(
+                "(() => { const e = document.activeElement, s = getComputedStyle(e);"
+                " return [e.id, s.outlineStyle, s.outlineWidth]; })()"
+            )
+            if el[0] in ("estop", "start") and el[0] not in reached:
+                assert el[1] != "none" and el[2] not in ("0px", ""), f"no visible focus: {el}"
+                reached[el[0]] = el[2]
+            if len(reached) == 2:
+                break
+        assert set(reached) == {"estop", "start"}, f"reached by Tab: {reached}"
+
+        # A session: Start is disabled while starting; one state shown, from the server.
+        answer = _start(page, 40)
+        _shot(page, f"{tag}-5-starting")
+        assert answer["standby"] in ("ready", "warming"), answer
+        _wait_state(page, "running", STARTUP_TIMEOUT_MS)
+        expect(page.locator("#start")).to_be_disabled()
+        page.wait_for_function("window.imracLive.t_s > 4", timeout=15_000)  # > 1 stride
+        expect(page.locator("#state-label")).to_have_text("Running")
+        expect(page.locator("#state-detail")).to_contain_text("Grace Hopper")
+        expect(page.locator("#fault")).to_be_hidden()
+        expect(page.locator("#message")).to_be_hidden()
+        # The plots: a time axis, both legs told apart, desired and the limits drawn, and a
+        # text alternative with the current values in degrees.
+        for plot in ("hip", "knee"):
+            legend = page.locator(f"#plot-{plot} .u-legend")
+            for label in ("left measured", "left desired", "right measured", "right desired",
+                          "range-of-motion limit"):  # fmt: skip
+                expect(legend).to_contain_text(label)
+            expect(page.locator(f"#cap-{plot}")).to_contain_text("°")
+            expect(page.locator(f"#cap-{plot}")).to_contain_text("range of motion")
+            label = page.locator(f"#plot-{plot}").get_attribute("aria-label") or ""
+            assert re.search(r"left -?\d+\.\d°.*right -?\d+\.\d°", label), label
+        expect(page.locator("#plot-hip .u-axis").first).to_be_attached()
+        # The page's samples: each once, in order, none missing (the old page's overlapping
+        # polls drew 56 entries for 2 samples).
+        live = page.evaluate("window.imracLive")
+        assert live["dups"] == 0 and live["gaps"] == 0, live
+        assert live["seqs"] == list(range(live["seqs"][0], live["seqs"][0] + len(live["seqs"])))
+        t_last = page.evaluate("window.imracLive.t_s")
+        assert t_last < 40, t_last  # the plot's time is the session's, not a sample count
+        _no_rad(page)
+        _no_sideways_scroll(page)
+        _shot(page, f"{tag}-6-running")
+
+        page.click("#pause")
+        _wait_state(page, "paused")
+        expect(page.locator("#state-label")).to_have_text("Paused")
+        expect(page.locator("#resume")).to_be_enabled()
+        _shot(page, f"{tag}-7-paused")
+
+        latency = _estop_latency(page)
+        _wait_state(page, "ended")
+        assert page.evaluate("window.imracLive.outcome") == "estop"
+        expect(page.locator("#state-label")).to_have_text("Ended: emergency stop")
+        expect(page.locator("#fault")).to_contain_text("Emergency stop")
+        expect(page.locator("#start")).to_be_enabled()
+        # The summary: duration, strides, RMS per joint, faults.
+        summary = page.locator("#summary")
+        expect(summary).to_be_visible(timeout=10_000)
+        for word in ("Duration", "Strides", "RMS error, left hip", "RMS error, right knee",
+                     "Faults"):  # fmt: skip
+            expect(summary).to_contain_text(word)
+        expect(page.locator("#history tbody tr")).to_have_count(1, timeout=10_000)
+        expect(page.locator("#history tbody tr").first).to_contain_text("emergency stop")
+        _no_rad(page)
+        _no_sideways_scroll(page)
+        _shot(page, f"{tag}-8-ended-summary")
+        _no_page_errors(page)
+        session_id = int(page.evaluate("window.imracLive.session_id"))
+        grace = page.evaluate(
+            "fetch('/api/patients').then(r => r.json())"
+            ".then(ps => ps.find(p => p.name === 'Grace Hopper').id)"
+        )
+
+        # The patient's own view: plain words, no fault text, no clinical notes.
+        _add_user(db, "grace", "patient", grace)
+        ppage = _page(browser, width)
+        _login(ppage, url, "grace")
+        expect(ppage.locator("#patient-view")).to_be_visible()
+        expect(ppage.locator("#patient-status")).to_contain_text("Stopped safely")
+        expect(ppage.locator("#my-history tbody tr")).to_have_count(1, timeout=10_000)
+        text = ppage.evaluate("document.body.innerText")
+        assert "CONFIDENTIAL-NOTE" not in text
+        assert "emergency stop" not in text.lower() and "fault" not in text.lower(), text
+        expect(ppage.locator("#estop")).to_be_visible()
+        _no_rad(ppage)
+        _no_sideways_scroll(ppage)
+        _shot(ppage, f"{tag}-9-patient")
+        _no_page_errors(ppage)
+    assert latency <= ESTOP_BUDGET_S, f"e-stop (paused): {latency * 1e3:.1f} ms click to zero duty"
+    # The motors: from the period the e-stop was seen, every recorded voltage is zero.
+    events, rows = _record(db, session_id)
+    t_fault = next(t for t, kind, cause in events if kind == "fault" and "emergency" in cause)
     after = [r for r in rows if r[0] >= t_fault - 1e-9]
     assert after and all(v == 0.0 for r in after for v in r[1:])
     assert any(v != 0.0 for r in rows if r[0] < t_fault for v in r[1:])
     assert max(r[0] for r in rows) - t_fault < 2e-3  # the run ended in that period
+
+
+def test_estop_while_starting(server: tuple[str, Path], both_cores_busy: None) -> None:
+    """The e-stop is live while the session starts: that session ends at its first period,
+    having commanded nothing but zero."""
+    from playwright.sync_api import expect
+
+    url, db = server
+    with _browser() as browser:
+        page = _page(browser, 768)
+        _login(page, url, "physio")
+        _create_patient(page, "Grace Hopper", "R-1001")
+        page.fill("#session-form input[name=duration_s]", "10")
+        page.click("#start")
+        expect(page.locator("#start")).to_be_disabled()
+        expect(page.locator("#session-state")).to_have_attribute("data-state", "starting")
+        _shot(page, "starting-1-before-estop")
+        page.click("#estop")
+        was = _state(page)
+        _wait_state(page, "ended", STARTUP_TIMEOUT_MS)
+        assert page.evaluate("window.imracLive.outcome") == "estop"
+        expect(page.locator("#state-label")).to_have_text("Ended: emergency stop")
+        expect(page.locator("#fault")).to_contain_text("Emergency stop")
+        _no_rad(page)
+        _no_sideways_scroll(page)
+        _shot(page, "starting-2-estopped")
+        session_id = int(page.evaluate("window.imracLive.session_id"))
+        _no_page_errors(page)
+    assert was in ("starting", "stopping", "ended"), was
+    events, rows = _record(db, session_id)
+    assert all(v == 0.0 for r in rows for v in r[1:]), "a session e-stopped while starting moved"
+    estop = [t for t, kind, cause in events if kind == "fault" and "emergency" in cause]
+    assert estop == [0.0], events
+
+
+def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: None) -> None:
+    """>= 20 updates/s over 60 s, every sample once and none missing; then the e-stop while
+    running, click to zero duty within a control period + 50 ms."""
+    url, db = server
+    with _browser() as browser:
+        page = _page(browser, 768)
+        _login(page, url, "physio")
+        _create_patient(page, "Grace Hopper", "R-1001")
+        _start(page, 80)
+        _wait_state(page, "running", STARTUP_TIMEOUT_MS)
+        page.wait_for_function("window.imracLive.n > 5", timeout=15_000)
+        marks = []
+        for _ in range(7):  # 0, 10, ..., 60 s
+            marks.append(page.evaluate("[performance.now(), window.imracLive.updates]"))
+            if len(marks) < 7:
+                page.wait_for_timeout(10_000)
+        assert _state(page) == "running"
+        _shot(page, "live-60s")
+        latency = _estop_latency(page)
+        _wait_state(page, "ended")
+        live = page.evaluate(
+            "(({seqs, dups, gaps, received, session_id}) => ({seqs, dups, gaps, received,"
+            " session_id}))(window.imracLive)"
+        )
+        _no_page_errors(page)
+    rates = [
+        (u1 - u0) / ((t1 - t0) / 1000.0) for (t0, u0), (t1, u1) in zip(marks, marks[1:], strict=False)
+    ]
+    (ARTIFACTS / "live-60s.json").write_text(json.dumps({"updates_per_s": rates,
+                                                         "estop_latency_s": latency}))  # fmt: skip
+    assert min(rates) >= 20.0, f"live view updates/s per 10 s: {rates}"
+    seqs = live["seqs"]
+    assert live["dups"] == 0 and live["received"] == len(seqs), live["dups"]
+    assert seqs == list(range(1, len(seqs) + 1)), "missing or repeated samples"
+    assert len(seqs) >= 60 * 20
+    assert latency <= ESTOP_BUDGET_S, f"e-stop (running): {latency * 1e3:.1f} ms click to zero duty"
+    events, rows = _record(db, int(live["session_id"]))
+    t_fault = next(t for t, kind, cause in events if kind == "fault" and "emergency" in cause)
+    assert all(v == 0.0 for r in rows if r[0] >= t_fault - 1e-9 for v in r[1:])

@@ -1,12 +1,68 @@
 "use strict";
-// imrac clinician / patient interface. Angles arrive in rad (SI inside); shown in degrees.
+// imrac clinician / patient interface.  Angles arrive in rad (SI inside) and are shown in
+// degrees only.  The session's state comes from the server alone (one live stream, one cursor
+// for the samples: a sample is drawn once, in seq order).
 const DEG = 180 / Math.PI;
-let csrf = null, me = null, patientId = null, seq = 0, polling = null, buffer = [];
+const JOINTS = ["left_hip", "left_knee", "right_hip", "right_knee"];
+const JOINT_WORDS = { left_hip: "left hip", left_knee: "left knee", right_hip: "right hip", right_knee: "right knee" };
+const WINDOW_S = 10; // the live plots show the last 10 s
+const COLOUR = { left: "#1f5fa8", right: "#c2571a", limit: "#6b7280" };
+
+let csrf = null, me = null, patientId = null, patients = [], startInFlight = false;
+let undoTimer = null, lastCaption = 0, drawPending = false, source = null;
+let buffer = []; // the current session's samples within the plot window
+
+// Everything the page knows about the live session (also read by the browser tests).
+const live = {
+  mode: null, session_id: null, patient_id: null, state: "idle", outcome: null, t_s: 0,
+  faults: [], estop: null, summary: null, seq: 0, seqs: [], received: 0, dups: 0, gaps: 0,
+  updates: 0, messages: 0, n: 0, estopClickEpoch: null, estopResponse: null, summaryShownFor: null,
+};
+window.imracLive = live;
 
 const $ = (id) => document.getElementById(id);
 function show(id, on) { $(id).classList.toggle("hidden", !on); }
-function say(text) { const m = $("message"); m.textContent = text; show("message", !!text); }
-function fault(text) { const f = $("fault"); f.textContent = text; show("fault", !!text); }
+function say(text) { const m = $("message"); m.textContent = text || ""; show("message", !!text); }
+function banner(text) { const f = $("fault"); f.textContent = text || ""; show("fault", !!text); }
+const isPhysio = () => me && me.role === "physiotherapist";
+const fmt = (v, d = 1) => (Number.isFinite(v) ? v.toFixed(d).replace(/^-(0\.?0*)$/, "$1") : "—");
+const fmtDeg = (rad) => `${fmt(rad * DEG)}°`;
+function fmtDuration(s) {
+  if (!Number.isFinite(s)) return "—";
+  if (s < 60) return `${s.toFixed(1)} s`;
+  return `${Math.floor(s / 60)} min ${Math.round(s % 60)} s`;
+}
+function fmtDate(epoch) {
+  if (!Number.isFinite(epoch)) return "—";
+  const d = new Date(epoch * 1000), p = (n) => String(n).padStart(2, "0");
+  return `${d.getFullYear()}-${p(d.getMonth() + 1)}-${p(d.getDate())} ${p(d.getHours())}:${p(d.getMinutes())}`;
+}
+
+// A cause as the loop words it (SI units, joint keys), in the clinician's words: degrees.
+function clinical(cause) {
+  const num = "(-?\\d+(?:\\.\\d+)?(?:[eE][-+]?\\d+)?)";
+  return String(cause || "")
+    .replace(new RegExp(`${num}\\s*rad/s\\b`, "g"), (_, v) => `${fmt(Number(v) * DEG)}°/s`)
+    .replace(new RegExp(`${num}\\s*rad\\b`, "g"), (_, v) => `${fmt(Number(v) * DEG)}°`)
+    .replace(/\brad\b/g, "°")
+    .replace(/\b(left|right)_(hip|knee)\b/g, "$1 $2");
+}
+
+const OUTCOME = {
+  completed: "completed", stopped: "stopped by the therapist", estop: "emergency stop",
+  fault: "stopped by the safety system", error: "could not start", unfinished: "interrupted before the end",
+};
+const PATIENT_WORDS = {
+  idle: "No exercise right now.", starting: "Getting ready…", running: "Walking — keep going!",
+  paused: "Paused. Rest a moment.", stopping: "Stopping…",
+};
+const PATIENT_OUTCOME = {
+  completed: "Finished. Well done!", stopped: "Your therapist ended the exercise.",
+  estop: "Stopped safely. Your therapist will be with you.",
+  fault: "Stopped safely. Your therapist will check the device.",
+  error: "The exercise could not start. Your therapist will check the device.",
+  unfinished: "Interrupted before the end.",
+};
 
 async function api(method, path, body) {
   const opt = { method, headers: {}, credentials: "same-origin" };
@@ -18,7 +74,9 @@ async function api(method, path, body) {
   if (!r.ok) {
     let detail = data && data.detail;
     if (Array.isArray(detail)) detail = detail.map((d) => `${(d.loc || []).slice(-1)[0]}: ${d.msg}`).join("; ");
-    throw new Error(detail || `${r.status} ${r.statusText}`);
+    const err = new Error(clinical(detail || `${r.status} ${r.statusText}`));
+    err.status = r.status;
+    throw err;
   }
   return data;
 }
@@ -32,13 +90,22 @@ function formData(form) {
   return out;
 }
 
+// ------------------------------------------------------------------ login
+
 async function enter(user) {
   me = user; csrf = user.csrf;
   $("who").textContent = `${user.username} (${user.role})`;
-  show("login-view", false); show("logout", true); show("estop-bar", true);
-  if (user.role === "physiotherapist") { show("physio-view", true); await loadPatients(); }
-  else { show("patient-view", true); patientId = user.patient_id; await loadHistory("my-history"); }
-  startPolling();
+  show("login-view", false); show("logout", true); show("estop", true);
+  show("session-state", user.role === "physiotherapist"); // a patient reads it in their own view
+  $("estop").textContent = isPhysio() ? "EMERGENCY STOP" : "STOP";
+  $("estop").setAttribute("aria-label", isPhysio() ? "Emergency stop: motors off now" : "Stop the exoskeleton now");
+  if (isPhysio()) {
+    show("physio-view", true); makePlots(); loadDevices(); await loadPatients();
+  } else {
+    show("patient-view", true); patientId = user.patient_id; await loadHistory();
+  }
+  render();
+  connect();
 }
 
 $("login-form").addEventListener("submit", async (ev) => {
@@ -52,41 +119,552 @@ $("logout").addEventListener("click", async () => {
   location.reload();
 });
 
+// --------------------------------------------------------------- patients
+
+function patientLine(p) {
+  const bits = [p.name];
+  if (p.record_number) bits.push(`record ${p.record_number}`);
+  if (p.date_of_birth) bits.push(`born ${p.date_of_birth}`);
+  if (!p.record_number) bits.push(`#${p.id}`);
+  return bits.join(" · ");
+}
+
 async function loadPatients() {
-  const list = await api("GET", "/api/patients");
-  const ul = $("patients"); ul.innerHTML = "";
-  for (const p of list) {
+  const archived = $("show-archived").checked;
+  patients = await api("GET", `/api/patients${archived ? "?archived=true" : ""}`);
+  const ul = $("patients"); ul.replaceChildren();
+  for (const p of patients) {
     const li = document.createElement("li");
-    li.textContent = `${p.name} (#${p.id}) `;
     li.dataset.id = p.id;
-    if (p.id === patientId) li.classList.add("selected");
-    li.addEventListener("click", () => select(p));
-    const arch = document.createElement("button");
-    arch.textContent = "archive"; arch.className = "archive";
-    arch.addEventListener("click", async (ev) => {
-      ev.stopPropagation();
-      try { await api("POST", `/api/patients/${p.id}/archive`); await loadPatients(); } catch (e) { say(e.message); }
-    });
-    li.appendChild(arch);
-    ul.appendChild(li);
+    li.classList.toggle("selected", p.id === patientId);
+    li.classList.toggle("archived", !!p.archived);
+    const pick = document.createElement("button");
+    pick.type = "button"; pick.className = "pick"; pick.textContent = patientLine(p) + (p.archived ? " (archived)" : "");
+    pick.addEventListener("click", () => select(p));
+    li.append(pick);
+    const act = document.createElement("button");
+    act.type = "button"; act.className = "small";
+    if (p.archived) {
+      act.textContent = "Restore"; act.classList.add("restore");
+      act.addEventListener("click", () => restore(p));
+    } else {
+      act.textContent = "Archive"; act.classList.add("archive");
+      act.setAttribute("aria-label", `Archive ${p.name}`);
+      act.addEventListener("click", () => archive(p));
+    }
+    li.append(act);
+    ul.append(li);
   }
-  if (patientId === null && list.length) select(list[0]);
+  const active = patients.filter((p) => !p.archived);
+  if ((patientId === null || !patients.some((p) => p.id === patientId)) && active.length) await select(active[0]);
+}
+
+$("show-archived").addEventListener("change", () => loadPatients().catch((e) => say(e.message)));
+
+function confirmDialog(text, ok) {
+  return new Promise((resolve) => {
+    const d = $("confirm");
+    $("confirm-text").textContent = text; $("confirm-ok").textContent = ok;
+    d.addEventListener("close", () => resolve(d.returnValue === "ok"), { once: true });
+    d.returnValue = "";
+    d.showModal();
+    $("confirm-cancel").focus();
+  });
+}
+
+async function archive(p) {
+  const ok = await confirmDialog(`Archive ${p.name}${p.record_number ? ` (record ${p.record_number})` : ""}? `
+    + "They leave the patient list; their sessions are kept, and you can restore them.", "Archive");
+  if (!ok) return;
+  try {
+    await api("POST", `/api/patients/${p.id}/archive`);
+    if (patientId === p.id) patientId = null;
+    await loadPatients();
+    $("undo-text").textContent = `${p.name} archived.`;
+    show("undo", true);
+    $("undo-button").onclick = () => restore(p);
+    clearTimeout(undoTimer);
+    undoTimer = setTimeout(() => show("undo", false), 30000);
+  } catch (e) { say(e.message); }
+}
+
+async function restore(p) {
+  try {
+    await api("POST", `/api/patients/${p.id}/restore`);
+    show("undo", false); say(`${p.name} restored.`);
+    await loadPatients();
+  } catch (e) { say(`could not restore ${p.name}: ${e.message}`); }
 }
 
 async function select(p) {
   patientId = p.id;
-  for (const el of $("patient-form").elements) if (el.name && p[el.name] !== undefined) el.value = p[el.name];
+  for (const el of $("patient-form").elements) if (el.name) el.value = p[el.name] ?? (el.type === "number" ? el.value : "");
   $("selected-patient").textContent = `for ${p.name}`;
   $("history-patient").textContent = `of ${p.name}`;
   for (const li of $("patients").children) li.classList.toggle("selected", Number(li.dataset.id) === p.id);
-  await loadHistory("history");
+  setLimits();
+  render();
+  await loadHistory();
   await loadDesigns();
 }
+
+$("patient-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  try {
+    const p = await api("POST", "/api/patients", formData(ev.target));
+    say(`${p.name} saved.`); patientId = p.id; $("new-patient").open = false;
+    await loadPatients(); await select(p);
+  } catch (e) { say(e.message); }
+});
+
+$("update-patient").addEventListener("click", async () => {
+  if (patientId === null) { say("Select a patient first."); return; }
+  try {
+    const p = await api("PUT", `/api/patients/${patientId}`, formData($("patient-form")));
+    say(`${p.name} updated.`); await loadPatients(); setLimits();
+  } catch (e) { say(e.message); }
+});
+
+async function loadDevices() {
+  try {
+    const list = await api("GET", "/api/devices");
+    if (!Array.isArray(list) || !list.length) return;
+    const sel = $("device-select"); sel.replaceChildren();
+    for (const d of list) {
+      const o = document.createElement("option"); o.value = d.name;
+      o.textContent = d.simulated ? `${d.name} (simulated)` : d.name;
+      sel.append(o);
+    }
+  } catch (e) { /* a server without the device list: the virtual device */ }
+}
+
+// ---------------------------------------------------------------- session
+
+$("session-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  if (patientId === null) { say("Select a patient first."); return; }
+  const body = formData(ev.target); body.patient_id = patientId;
+  if (body.strides === null) delete body.strides;
+  if (body.design_id === "") delete body.design_id; else body.design_id = Number(body.design_id);
+  // Start-up takes a second or more (more on a busy machine): no second click meanwhile.
+  startInFlight = true; say(""); render();
+  try { await api("POST", "/api/sessions", body); }
+  catch (e) { say(`The session did not start: ${e.message}`); }
+  finally { startInFlight = false; render(); }
+});
+
+for (const [id, path] of [["pause", "pause"], ["resume", "resume"], ["stop", "stop"]]) {
+  $(id).addEventListener("click", async () => {
+    try { await api("POST", `/api/sessions/live/${path}`); } catch (e) { say(e.message); }
+  });
+}
+
+// The e-stop: straight to the server on the click, nothing awaited before the request.
+$("estop").addEventListener("click", () => {
+  live.estopClickEpoch = (performance.timeOrigin + performance.now()) / 1000;
+  fetch("/api/sessions/live/estop", { method: "POST", credentials: "same-origin", headers: { "X-CSRF-Token": csrf || "" } })
+    .then(async (r) => {
+      const d = await r.json().catch(() => null);
+      if (r.ok) { live.estopResponse = d; return; }
+      say(r.status === 404 ? "No session is running." : `Emergency stop: ${clinical((d && d.detail) || r.statusText)}`);
+    })
+    .catch((e) => say(`Emergency stop not confirmed by the server (${e.message}): switch the device off.`));
+});
+
+// ------------------------------------------------------------- live feed
+
+function connect() {
+  if (source || live.mode) return;
+  if (typeof EventSource === "undefined") { poll(); return; }
+  let good = false;
+  const es = new EventSource(`/api/sessions/live/stream?since=${live.seq}`);
+  source = es;
+  es.onmessage = (ev) => {
+    let d = null;
+    try { d = JSON.parse(ev.data); } catch (e) { d = null; }
+    if (!d || Array.isArray(d) || typeof d.state !== "string") { fallBack(); return; }
+    good = true; live.mode = "stream";
+    ingest(d);
+  };
+  // EventSource reconnects by itself (Last-Event-ID: the server resumes after it); a server
+  // without the stream answers an error at once: poll instead, one request at a time.
+  es.onerror = () => { if (!good) fallBack(); };
+  function fallBack() { es.close(); source = null; if (live.mode !== "poll") poll(); }
+}
+
+async function poll() {
+  live.mode = "poll";
+  for (;;) {
+    const t0 = performance.now();
+    let d;
+    try {
+      const s = await api("GET", `/api/sessions/live?since=${live.seq}`);
+      d = { ...s, samples: s.samples || [] };
+      if (d.session_id !== live.session_id) d.samples = []; // new session: re-read from its start
+    } catch (e) {
+      d = { session_id: null, state: "idle", samples: [] };
+    }
+    const changed = d.session_id !== live.session_id;
+    ingest(d);
+    if (!changed) await new Promise((res) => setTimeout(res, Math.max(0, 40 - (performance.now() - t0))));
+  }
+}
+
+function resetSession(d) {
+  buffer = [];
+  Object.assign(live, {
+    session_id: d.session_id, patient_id: d.patient_id ?? null, seq: 0, seqs: [], received: 0,
+    dups: 0, gaps: 0, n: 0, faults: [], estop: null, summary: null, outcome: null, t_s: 0,
+  });
+  gainsPlotFor(0);
+  setLimits();
+  banner("");
+  show("summary", false);
+}
+
+function ingest(d) {
+  live.messages++;
+  if (d.session_id !== live.session_id) resetSession(d);
+  const before = live.seq;
+  for (const x of d.samples || []) {
+    live.received++;
+    if (x.seq <= live.seq) { live.dups++; continue; }
+    if (live.seq > 0 && x.seq !== live.seq + 1) live.gaps += x.seq - live.seq - 1;
+    live.seq = x.seq; live.seqs.push(x.seq);
+    buffer.push(x);
+  }
+  if (buffer.length) {
+    const last = buffer[buffer.length - 1];
+    let i = 0;
+    while (i < buffer.length && buffer[i].t_s < last.t_s - WINDOW_S) i++;
+    if (i) buffer = buffer.slice(i);
+    live.t_s = last.t_s;
+  }
+  live.n = buffer.length;
+  const prev = live.state;
+  live.state = d.state || "idle";
+  live.outcome = d.outcome ?? null;
+  if (d.patient_id !== undefined) live.patient_id = d.patient_id;
+  if (Array.isArray(d.faults)) live.faults = d.faults;
+  if (d.estop !== undefined) live.estop = d.estop;
+  if (d.summary) live.summary = d.summary;
+  if (Number.isFinite(d.t_s)) live.t_s = Math.max(live.t_s, d.t_s);
+  if (live.seq !== before) scheduleDraw();
+  if (prev !== live.state || d.outcome || live.seq !== before) render();
+  if (live.state === "ended" && live.session_id > 0 && live.summaryShownFor !== live.session_id) {
+    live.summaryShownFor = live.session_id;
+    sessionEnded(live.session_id);
+  }
+}
+
+function scheduleDraw() {
+  if (drawPending) return;
+  drawPending = true;
+  requestAnimationFrame(() => {
+    drawPending = false;
+    live.updates++;
+    if (isPhysio()) drawLive(); else drawPatient(buffer[buffer.length - 1]);
+  });
+}
+
+// One place that turns the live state into words and enabled buttons.
+function render() {
+  if (!me) return;
+  const s = live.state, starting = startInFlight && (s === "idle" || s === "ended");
+  const shown = starting ? "starting" : s;
+  const box = $("session-state");
+  box.dataset.state = shown; box.dataset.outcome = live.outcome || "";
+  const last = buffer[buffer.length - 1];
+  const p = patients.find((x) => x.id === live.patient_id);
+  let label, detail = "";
+  if (isPhysio()) {
+    label = { idle: "No session running", starting: "Starting…", running: "Running", paused: "Paused",
+      stopping: "Stopping…", ended: `Ended: ${OUTCOME[live.outcome] || "—"}` }[shown] || shown;
+    const bits = [];
+    if (shown !== "idle" && !starting && live.session_id > 0) bits.push(`session ${live.session_id}`);
+    if (p && shown !== "idle" && !starting) bits.push(p.name);
+    if (last && !starting && shown !== "idle") {
+      bits.push(`${fmt(last.t_s)} s`, `${last.strides} strides`);
+      if (s !== "ended") bits.push(`${fmt(last.time_left_s, 0)} s left`);
+    }
+    detail = bits.join(" · ");
+  } else {
+    label = shown === "ended" ? (PATIENT_OUTCOME[live.outcome] || "Finished.") : PATIENT_WORDS[shown] || "";
+  }
+  $("state-label").textContent = label;
+  $("state-detail").textContent = detail;
+  if (isPhysio()) {
+    const busy = startInFlight || ["starting", "running", "paused", "stopping"].includes(s);
+    $("start").disabled = busy;
+    $("start").textContent = starting || s === "starting" ? "Starting…" : "Start";
+    $("pause").disabled = s !== "running";
+    $("resume").disabled = s !== "paused";
+    $("stop").disabled = !["starting", "running", "paused"].includes(s);
+    banner(faultText());
+  } else {
+    $("patient-status").textContent = label;
+    if (s === "ended") drawPatient(buffer[buffer.length - 1]);
+  }
+}
+
+function faultText() {
+  if (live.outcome === "estop" || (live.estop && live.state !== "idle")) {
+    const f = live.faults.find((x) => /emergency/i.test(x.cause || ""));
+    const at = f ? ` at ${fmt(f.t_s, 2)} s` : "";
+    return `Emergency stop${at}: motors off.`;
+  }
+  if (live.faults.length && live.session_id > 0) {
+    const f = live.faults[0];
+    return `Safety stop at ${fmt(f.t_s, 2)} s: ${clinical(f.cause)}. Motors off.`;
+  }
+  if (live.outcome === "error") return "The session could not start: check the device.";
+  return "";
+}
+
+// ----------------------------------------------------------------- plots
+
+const plots = {};
+
+function series(label, colour, dash, width = 2) {
+  return { label, stroke: colour, width, dash, points: { show: false }, value: (u, v) => (v == null ? "—" : v.toFixed(1)) };
+}
+
+function plotOpts(el, yLabel, ser) {
+  return {
+    width: Math.max(260, el.clientWidth || 300), height: 220,
+    scales: { x: { time: false } },
+    axes: [
+      { label: "time (s)", grid: { show: true, stroke: "#e3e7ec" }, ticks: { show: true } },
+      { label: yLabel, grid: { show: true, stroke: "#e3e7ec" }, ticks: { show: true }, size: 50 },
+    ],
+    series: [{ label: "t (s)", value: (u, v) => (v == null ? "—" : v.toFixed(2)) }, ...ser],
+    legend: { show: true, live: false },
+    cursor: { drag: { x: false, y: false } },
+  };
+}
+
+function makePlot(id, yLabel, ser, extra = {}) {
+  const el = $(id);
+  el.replaceChildren();
+  plots[id] = new uPlot({ ...plotOpts(el, yLabel, ser), ...extra }, [[], ...ser.map(() => [])], el);
+}
+
+function angleSeries() {
+  return [
+    series("left measured", COLOUR.left, undefined, 2.5), series("left desired (dashed)", COLOUR.left, [6, 4], 1.5),
+    series("right measured", COLOUR.right, undefined, 2.5), series("right desired (dashed)", COLOUR.right, [6, 4], 1.5),
+    series("range-of-motion limit", COLOUR.limit, [2, 4], 1.5), series("range-of-motion limit", COLOUR.limit, [2, 4], 1.5),
+  ];
+}
+function jointSeries() {
+  return [series("left hip", COLOUR.left), series("left knee (dashed)", COLOUR.left, [6, 3]),
+    series("right hip", COLOUR.right), series("right knee (dashed)", COLOUR.right, [6, 3])];
+}
+
+function makePlots() {
+  if (plots["plot-hip"]) return;
+  makePlot("plot-hip", "hip angle (°)", angleSeries());
+  makePlot("plot-knee", "knee angle (°)", angleSeries());
+  makePlot("plot-err", "error (°)", jointSeries());
+  makePlot("plot-volt", "voltage (V)", jointSeries());
+  const pts = { show: true, size: 8 };
+  makePlot("plot-progress", "RMS error (°)", [{ ...series("hip", "#1f5fa8"), points: pts }, { ...series("knee", "#2c8a57", [6, 3]), points: pts }], {
+    scales: { x: { time: false, range: (u, lo, hi) => [Math.floor(lo) - 0.5, Math.ceil(hi) + 0.5] } },
+    axes: [{ label: "session", incrs: [1, 2, 5, 10, 20, 50, 100], grid: { show: true, stroke: "#e3e7ec" } },
+      { label: "RMS error (°)", grid: { show: true, stroke: "#e3e7ec" }, size: 50 }],
+  });
+  let t = null;
+  window.addEventListener("resize", () => { clearTimeout(t); t = setTimeout(resizePlots, 100); });
+}
+
+function resizePlots() {
+  for (const [id, u] of Object.entries(plots)) {
+    const w = Math.max(260, $(id).clientWidth || 300);
+    if (Math.abs(u.width - w) > 2) u.setSize({ width: w, height: 220 });
+  }
+}
+
+let gainsCount = 0;
+function gainsPlotFor(n) {
+  if (!isPhysio() || n === gainsCount) return;
+  gainsCount = n;
+  if (plots["plot-gains"]) { plots["plot-gains"].destroy(); delete plots["plot-gains"]; }
+  if (!n) return;
+  const palette = ["#1f5fa8", "#c2571a", "#2c8a57", "#7b3fa0", "#a86400", "#444"];
+  makePlot("plot-gains", "gain", Array.from({ length: n }, (_, g) => series(`gain ${g + 1}`, palette[g % palette.length])));
+}
+
+function limits() {
+  const p = patients.find((x) => x.id === (live.patient_id ?? patientId)) || patients.find((x) => x.id === patientId);
+  return p ? { hip: [p.hip_min_deg, p.hip_max_deg], knee: [p.knee_min_deg, p.knee_max_deg] } : null;
+}
+function setLimits() { if (isPhysio() && buffer.length) drawLive(); }
+
+function drawLive() {
+  if (!plots["plot-hip"]) return;
+  const t = buffer.map((x) => x.t_s);
+  const col = (key, j, f = DEG) => buffer.map((x) => x[key][j] * f);
+  const lim = limits();
+  const flat = (v) => buffer.map(() => (Number.isFinite(v) ? v : null));
+  for (const [id, l, r, rom] of [["plot-hip", 0, 2, lim && lim.hip], ["plot-knee", 1, 3, lim && lim.knee]]) {
+    plots[id].setData([t, col("measured_rad", l), col("desired_rad", l), col("measured_rad", r), col("desired_rad", r),
+      flat(rom ? rom[0] : NaN), flat(rom ? rom[1] : NaN)]);
+  }
+  plots["plot-err"].setData([t, ...[0, 1, 2, 3].map((j) => buffer.map((x) => (x.desired_rad[j] - x.measured_rad[j]) * DEG))]);
+  plots["plot-volt"].setData([t, ...[0, 1, 2, 3].map((j) => col("voltage_v", j, 1))]);
+  const last = buffer[buffer.length - 1];
+  const ng = last && last.gains ? last.gains.length : 0;
+  gainsPlotFor(ng);
+  if (ng) plots["plot-gains"].setData([t, ...last.gains.map((_, g) => buffer.map((x) => x.gains[g]))]);
+  const now = performance.now();
+  if (last && now - lastCaption > 500) { lastCaption = now; captions(last, lim); }
+}
+
+function captions(x, lim) {
+  const at = `at ${fmt(x.t_s)} s`;
+  const ang = (name, l, r, rom) => `${name} angle ${at}: left ${fmtDeg(x.measured_rad[l])} (target ${fmtDeg(x.desired_rad[l])}), `
+    + `right ${fmtDeg(x.measured_rad[r])} (target ${fmtDeg(x.desired_rad[r])})`
+    + (rom ? `; range of motion ${fmt(rom[0], 0)}° to ${fmt(rom[1], 0)}°` : "");
+  const per = (f, unit, d = 1) => JOINTS.map((j, i) => `${JOINT_WORDS[j]} ${fmt(f(i), d)}${unit}`).join(", ");
+  const texts = {
+    hip: ang("Hip", 0, 2, lim && lim.hip),
+    knee: ang("Knee", 1, 3, lim && lim.knee),
+    err: `Tracking error ${at}: ${per((i) => (x.desired_rad[i] - x.measured_rad[i]) * DEG, "°")}`,
+    volt: `Motor voltage ${at}: ${per((i) => x.voltage_v[i], " V", 2)}`,
+  };
+  if (x.gains && x.gains.length) texts.gains = `Adaptive gains ${at}: ${x.gains.map((g) => g.toPrecision(3)).join(", ")}`;
+  for (const [k, v] of Object.entries(texts)) { $(`cap-${k}`).textContent = v; $(`plot-${k}`).setAttribute("aria-label", v); }
+}
+
+function drawPatient(last) {
+  if (!last) return;
+  $("strides").textContent = last.strides;
+  $("time-left").textContent = live.state === "ended" ? "—" : fmt(last.time_left_s, 0);
+  const c = $("stick"), g = c.getContext("2d");
+  g.clearRect(0, 0, c.width, c.height);
+  const hipX = 150, hipY = 50, L = 115;
+  for (const [h, k, colour] of [[last.measured_rad[0], last.measured_rad[1], COLOUR.left], [last.measured_rad[2], last.measured_rad[3], COLOUR.right]]) {
+    const kx = hipX + L * Math.sin(h), ky = hipY + L * Math.cos(h);
+    const ax = kx + L * Math.sin(h - k), ay = ky + L * Math.cos(h - k);
+    g.strokeStyle = colour; g.lineWidth = 10; g.lineCap = "round"; g.beginPath();
+    g.moveTo(hipX, hipY); g.lineTo(kx, ky); g.lineTo(ax, ay); g.stroke();
+  }
+  c.setAttribute("aria-label", `Your legs: ${last.strides} strides done, ${fmt(last.time_left_s, 0)} seconds left`);
+}
+
+// -------------------------------------------------------- summary, history
+
+async function sessionEnded(id) {
+  await loadHistory().catch(() => null);
+  if (!isPhysio()) return;
+  let s = live.summary;
+  if (!s) {
+    try { s = await api("GET", `/api/sessions/${id}/summary`); }
+    catch (e) { s = fallbackSummary(id); }
+  }
+  if (live.session_id === id) showSummary(s);
+}
+
+let historyRows = [];
+function fallbackSummary(id) {
+  // A server without the summary endpoint: what the history row and the live feed know.
+  const r = historyRows.find((x) => x.id === id) || {};
+  const last = buffer[buffer.length - 1];
+  return { id, outcome: live.outcome, duration_s: r.duration_s ?? (last ? last.t_s : NaN),
+    strides: r.strides ?? (last ? last.strides : NaN), samples: r.samples, rms_deg: null,
+    rms_joint_type: r.tracking || null, faults: live.faults };
+}
+
+function showSummary(s) {
+  const dl = $("summary-list"); dl.replaceChildren();
+  const add = (k, v) => { const dt = document.createElement("dt"), dd = document.createElement("dd"); dt.textContent = k; dd.textContent = v; dl.append(dt, dd); };
+  add("Session", String(s.id ?? live.session_id));
+  add("Outcome", OUTCOME[s.outcome || live.outcome] || "—");
+  add("Duration", fmtDuration(s.duration_s));
+  add("Strides", Number.isFinite(s.strides) ? String(s.strides) : "—");
+  if (s.rms_deg) {
+    for (const j of JOINTS) add(`RMS error, ${JOINT_WORDS[j]}`, `${fmt(s.rms_deg[j], 2)}°`);
+  } else if (s.rms_joint_type && s.rms_joint_type.hip) {
+    add("RMS error, hip", `${fmt(s.rms_joint_type.hip.rms * DEG, 2)}°`);
+    add("RMS error, knee", `${fmt(s.rms_joint_type.knee.rms * DEG, 2)}°`);
+  } else {
+    add("RMS error", "too short for tracking figures");
+  }
+  const faults = s.faults || [];
+  add("Faults", faults.length ? faults.map((f) => `${fmt(f.t_s, 2)} s: ${clinical(f.cause)}`).join("; ") : "none");
+  show("summary", true);
+}
+
+function rowRms(r, j) {
+  return r.tracking && r.tracking[j] && Number.isFinite(r.tracking[j].rms) ? fmt(r.tracking[j].rms * DEG, 2) : "—";
+}
+
+async function loadHistory() {
+  if (!me) return;
+  const physio = isPhysio();
+  if (physio && patientId === null) return;
+  const rows = await api("GET", `/api/sessions${physio ? `?patient_id=${patientId}` : ""}`);
+  historyRows = rows;
+  const tb = (physio ? $("history") : $("my-history")).querySelector("tbody");
+  tb.replaceChildren();
+  const xs = [], hip = [], knee = [];
+  for (const r of rows) {
+    const tr = document.createElement("tr");
+    const outcome = r.outcome || r.final_state;
+    const cells = physio
+      ? [r.id, fmtDate(r.started_at), r.controller, OUTCOME[outcome] || outcome || "—", fmtDuration(r.duration_s),
+        r.strides ?? "—", rowRms(r, "hip"), rowRms(r, "knee")]
+      : [fmtDate(r.started_at), r.status || (PATIENT_OUTCOME[outcome] || "—").replace(/ Your therapist.*$/, ""),
+        fmtDuration(r.duration_s), r.strides ?? "—"];
+    for (const v of cells) { const td = document.createElement("td"); td.textContent = String(v); tr.append(td); }
+    if (physio) {
+      if (!r.tracking && r.metrics_note) tr.cells[6].title = tr.cells[7].title = r.metrics_note;
+      const td = document.createElement("td");
+      for (const f of ["csv", "parquet"]) {
+        const a = document.createElement("a"); a.href = `/api/sessions/${r.id}/export.${f}`;
+        a.textContent = f === "csv" ? "CSV" : "Parquet"; td.append(a, " ");
+      }
+      tr.append(td);
+      tr.className = "session-row"; tr.tabIndex = 0;
+      tr.title = "show this session in the plots";
+      tr.addEventListener("click", () => showPast(r.id));
+      tr.addEventListener("keydown", (ev) => { if (ev.key === "Enter") showPast(r.id); });
+      if (r.tracking && r.tracking.hip) { xs.push(r.id); hip.push(r.tracking.hip.rms * DEG); knee.push(r.tracking.knee ? r.tracking.knee.rms * DEG : null); }
+    }
+    tb.append(tr);
+  }
+  if (physio && plots["plot-progress"]) {
+    $("plot-progress").classList.toggle("hidden", !xs.length);
+    plots["plot-progress"].setData([xs, hip, knee]);
+    if (xs.length) resizePlots();
+    const txt = xs.length ? `Tracking error per session (RMS): ${xs.map((x, i) => `session ${x}: hip ${fmt(hip[i], 2)}°, knee ${fmt(knee[i], 2)}°`).join("; ")}`
+      : "Tracking error per session (RMS, °): no sessions with tracking figures yet";
+    $("cap-progress").textContent = txt; $("plot-progress").setAttribute("aria-label", txt);
+  }
+}
+
+async function showPast(id) {
+  // A past session in the live plots (every 40th sample: 25 Hz) while nothing is live.
+  if (["starting", "running", "paused", "stopping"].includes(live.state)) { say("A session is live: the plots show it."); return; }
+  const d = await api("GET", `/api/sessions/${id}/samples?every=40`);
+  const c = d.columns, idx = (name) => c.indexOf(name);
+  buffer = d.rows.map((row) => ({
+    t_s: row[idx("t_s")],
+    desired_rad: JOINTS.map((j) => row[idx(`desired_${j}_rad`)] ?? NaN),
+    measured_rad: JOINTS.map((j) => row[idx(`measured_${j}_rad`)] ?? NaN),
+    voltage_v: JOINTS.map((j) => row[idx(`voltage_${j}_v`)] ?? NaN),
+    gains: c.filter((n) => n.startsWith("gain_")).map((n) => row[idx(n)] ?? NaN),
+  }));
+  say(`Session ${id} shown in the plots (${d.rows.length} points).`);
+  drawLive();
+}
+
+// ------------------------------------------------------- engineering tools
 
 function fmtGains(g) { return Object.entries(g).map(([k, v]) => `${k} ${Number(v).toPrecision(4)}`).join(", "); }
 
 async function loadDesigns() {
-  if (patientId === null || !$("design-list")) return;
+  if (patientId === null) return;
   const list = await api("GET", `/api/patients/${patientId}/designs`);
   const body = $("design-list").querySelector("tbody");
   body.replaceChildren();
@@ -114,10 +692,9 @@ async function loadDesigns() {
 
 $("design-form").addEventListener("submit", async (ev) => {
   ev.preventDefault();
-  if (patientId === null) { say("select a patient first"); return; }
+  if (patientId === null) { say("Select a patient first."); return; }
   const f = formData(ev.target), s = formData($("session-form"));
-  const body = { name: f.name, method: f.method, seed: f.seed ?? 0, stride_s: s.stride_s,
-    amplitude_pct: s.amplitude_pct };
+  const body = { name: f.name, method: f.method, seed: f.seed ?? 0, stride_s: s.stride_s, amplitude_pct: s.amplitude_pct };
   $("design-start").disabled = true;
   try {
     const r = await api("POST", `/api/patients/${patientId}/designs`, body);
@@ -125,10 +702,7 @@ $("design-form").addEventListener("submit", async (ev) => {
       await new Promise((res) => setTimeout(res, 1000));
       const j = await api("GET", `/api/jobs/${r.job_id}`);
       $("design-progress").textContent = j.message || "designing…";
-      if (j.status !== "running") {
-        $("design-progress").textContent = j.status === "done" ? "designed" : `failed: ${j.error}`;
-        break;
-      }
+      if (j.status !== "running") { $("design-progress").textContent = j.status === "done" ? "designed" : `failed: ${j.error}`; break; }
     }
     await loadDesigns();
   } catch (e) { say(e.message); }
@@ -141,173 +715,9 @@ $("design-upload").addEventListener("change", async (ev) => {
   try {
     const controller = JSON.parse(await file.text());
     await api("POST", `/api/patients/${patientId}/designs/upload`, { controller, name: file.name });
-    say(`stored ${file.name}`); await loadDesigns();
-  } catch (e) { say(`controller file: ${e.message}`); }
+    say(`Stored ${file.name}.`); await loadDesigns();
+  } catch (e) { say(`Controller file: ${e.message}`); }
   ev.target.value = "";
-});
-
-$("patient-form").addEventListener("submit", async (ev) => {
-  ev.preventDefault();
-  try {
-    const p = await api("POST", "/api/patients", formData(ev.target));
-    say(`saved ${p.name}`); patientId = p.id; await loadPatients(); await select(p);
-  } catch (e) { say(e.message); }
-});
-
-$("update-patient").addEventListener("click", async () => {
-  if (patientId === null) { say("select a patient first"); return; }
-  try {
-    const p = await api("PUT", `/api/patients/${patientId}`, formData($("patient-form")));
-    say(`updated ${p.name}`); await loadPatients();
-  } catch (e) { say(e.message); }
-});
-
-$("session-form").addEventListener("submit", async (ev) => {
-  ev.preventDefault();
-  if (patientId === null) { say("select a patient first"); return; }
-  const body = formData(ev.target); body.patient_id = patientId;
-  if (body.strides === null) delete body.strides;
-  if (body.design_id === "") delete body.design_id; else body.design_id = Number(body.design_id);
-  // Start-up takes a second or two (more on a busy machine): say so, and no second click.
-  const start = $("start");
-  start.disabled = true; say("starting the session…");
-  try {
-    const r = await api("POST", "/api/sessions", body);
-    buffer = []; seq = 0; fault("");
-    const took = typeof r.startup_s === "number" ? ` (started in ${r.startup_s.toFixed(1)} s)` : "";
-    say(`session ${r.session_id} running${took}`);
-  } catch (e) { say(e.message); }
-  finally { start.disabled = false; }
-});
-
-for (const [id, path] of [["pause", "pause"], ["resume", "resume"], ["stop", "stop"]]) {
-  $(id).addEventListener("click", async () => {
-    try { const r = await api("POST", `/api/sessions/live/${path}`); say(`session ${r.session_id}: ${r.status}`); }
-    catch (e) { say(e.message); }
-  });
-}
-async function emergency() {
-  try { const r = await api("POST", "/api/sessions/live/estop"); fault(`EMERGENCY STOP (session ${r.session_id})`); }
-  catch (e) { say(e.message); }
-}
-$("estop").addEventListener("click", emergency);
-$("patient-stop").addEventListener("click", emergency);
-
-function startPolling() {
-  if (polling) return;
-  polling = setInterval(poll, 50); // 20 Hz
-}
-
-async function poll() {
-  let s;
-  try { s = await api("GET", `/api/sessions/live?since=${seq}`); } catch (e) { return; }
-  for (const x of s.samples) { buffer.push(x); seq = x.seq; }
-  if (buffer.length > 500) buffer = buffer.slice(-500);
-  const last = buffer[buffer.length - 1];
-  $("status") && ($("status").textContent = s.running ? `running, t = ${last ? last.t_s.toFixed(1) : 0} s` : `ended: ${s.final_state || s.error || "—"}`);
-  if (s.faults && s.faults.length) fault(`FAULT at ${s.faults[0].t_s.toFixed(3)} s: ${s.faults[0].cause}`);
-  if (me && me.role === "physiotherapist") drawLive(); else drawPatient(last);
-  if (!s.running && s.final_state && !s.reported) {
-    s.reported = true;
-    if (me && me.role === "physiotherapist" && patientId !== null) loadHistory("history");
-  }
-  window.imracLive = { seq, n: buffer.length, running: s.running, final_state: s.final_state, last };
-}
-
-function plot(canvas, series, opts = {}) {
-  const c = $(canvas), g = c.getContext("2d");
-  g.clearRect(0, 0, c.width, c.height);
-  const all = series.flatMap((s) => s.y).filter((v) => Number.isFinite(v));
-  if (!all.length) return;
-  let lo = Math.min(...all), hi = Math.max(...all);
-  if (hi - lo < 1e-9) { lo -= 1; hi += 1; }
-  const n = Math.max(...series.map((s) => s.y.length));
-  const X = (i) => 30 + (i / Math.max(n - 1, 1)) * (c.width - 40);
-  const Y = (v) => c.height - 10 - ((v - lo) / (hi - lo)) * (c.height - 20);
-  g.fillStyle = "#444"; g.font = "10px sans-serif";
-  g.fillText(hi.toFixed(1), 0, 12); g.fillText(lo.toFixed(1), 0, c.height - 4);
-  const colours = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e"];
-  series.forEach((s, k) => {
-    g.strokeStyle = colours[k % colours.length]; g.setLineDash(s.dash ? [4, 3] : []);
-    g.beginPath();
-    s.y.forEach((v, i) => { if (i === 0) g.moveTo(X(i), Y(v)); else g.lineTo(X(i), Y(v)); });
-    g.stroke();
-  });
-  g.setLineDash([]);
-}
-
-function drawLive() {
-  const col = (key, j, f = DEG) => buffer.map((x) => x[key][j] * f);
-  plot("plot-hip", [{ y: col("desired_rad", 0), dash: true }, { y: col("measured_rad", 0) },
-                    { y: col("desired_rad", 2), dash: true }, { y: col("measured_rad", 2) }]);
-  plot("plot-knee", [{ y: col("desired_rad", 1), dash: true }, { y: col("measured_rad", 1) },
-                     { y: col("desired_rad", 3), dash: true }, { y: col("measured_rad", 3) }]);
-  plot("plot-volt", [0, 1, 2, 3].map((j) => ({ y: col("voltage_v", j, 1) })));
-  plot("plot-err", [0, 1, 2, 3].map((j) => ({ y: buffer.map((x) => (x.desired_rad[j] - x.measured_rad[j]) * DEG) })));
-  const last = buffer[buffer.length - 1];
-  if (last && last.gains.length) {
-    $("gains").textContent = last.gains.map((v) => v.toFixed(3)).join(", ");
-    plot("plot-gains", last.gains.map((_, g) => ({ y: buffer.map((x) => x.gains[g]) })));
-  }
-}
-
-function drawPatient(last) {
-  if (!last) return;
-  $("strides").textContent = last.strides;
-  $("time-left").textContent = last.time_left_s.toFixed(0);
-  const c = $("stick"), g = c.getContext("2d");
-  g.clearRect(0, 0, c.width, c.height);
-  const hipX = 150, hipY = 60, L = 110;
-  for (const [h, k, colour] of [[last.measured_rad[0], last.measured_rad[1], "#1f77b4"], [last.measured_rad[2], last.measured_rad[3], "#d62728"]]) {
-    const kx = hipX + L * Math.sin(h), ky = hipY + L * Math.cos(h);
-    const ax = kx + L * Math.sin(h - k), ay = ky + L * Math.cos(h - k);
-    g.strokeStyle = colour; g.lineWidth = 8; g.beginPath();
-    g.moveTo(hipX, hipY); g.lineTo(kx, ky); g.lineTo(ax, ay); g.stroke();
-  }
-}
-
-async function loadHistory(table) {
-  const rows = await api("GET", `/api/sessions${me.role === "physiotherapist" ? `?patient_id=${patientId}` : ""}`);
-  const tb = $(table).querySelector("tbody"); tb.innerHTML = "";
-  const progress = [];
-  for (const r of rows) {
-    const tr = document.createElement("tr");
-    const rms = (j) => (r.tracking && r.tracking[j] && Number.isFinite(r.tracking[j].rms)) ? (r.tracking[j].rms * DEG).toFixed(2) : "—";
-    const cells = me.role === "physiotherapist"
-      ? [r.id, r.controller, r.final_state, rms("hip"), rms("knee")]
-      : [r.id, r.final_state, rms("hip"), rms("knee")];
-    for (const v of cells) { const td = document.createElement("td"); td.textContent = v; tr.appendChild(td); }
-    if (me.role === "physiotherapist") {
-      const td = document.createElement("td");
-      td.innerHTML = `<a href="/api/sessions/${r.id}/export.csv">CSV</a> <a href="/api/sessions/${r.id}/export.parquet">Parquet</a>`;
-      tr.appendChild(td);
-    }
-    tr.className = "session-row";
-    tr.title = "show this session in the plots";
-    tr.addEventListener("click", () => showPast(r.id));
-    tb.appendChild(tr);
-    if (r.tracking && r.tracking.hip) progress.push(r.tracking.hip.rms * DEG);
-  }
-  if ($("plot-progress") && progress.length) plot("plot-progress", [{ y: progress }]);
-}
-
-$("tune-form").addEventListener("submit", async (ev) => {
-  ev.preventDefault();
-  let job;
-  try { job = await api("POST", "/api/tune", formData(ev.target)); } catch (e) { say(e.message); return; }
-  $("tune-result").textContent = "";
-  const timer = setInterval(async () => {
-    let j;
-    try { j = await api("GET", `/api/jobs/${job.job_id}`); } catch (e) { clearInterval(timer); say(e.message); return; }
-    $("tune-bar").max = j.total || 1; $("tune-bar").value = j.total ? j.done : 0;
-    $("tune-progress").textContent = j.total ? `${j.done}/${j.total}` : (j.status === "running" ? `${j.done} …` : "");
-    if (j.status !== "running") {
-      clearInterval(timer);
-      $("tune-result").textContent = j.status === "done"
-        ? `gains: ${Object.entries(j.result.gains).map(([k, v]) => `${k} = ${v.toFixed(4)}`).join(", ")}; objective ${j.result.objective.toPrecision(4)}`
-        : `error: ${j.error}`;
-    }
-  }, 200);
 });
 
 function watchJob(jobId, bar, text, result, done) {
@@ -316,12 +726,19 @@ function watchJob(jobId, bar, text, result, done) {
     try { j = await api("GET", `/api/jobs/${jobId}`); } catch (e) { clearInterval(timer); say(e.message); return; }
     $(bar).max = j.total || 1; $(bar).value = j.total ? j.done : 0;
     $(text).textContent = j.total ? `${j.done}/${j.total}` : (j.status === "running" ? `${j.done} …` : "");
-    if (j.status !== "running") {
-      clearInterval(timer);
-      $(result).textContent = j.status === "done" ? done(j.result) : `error: ${j.error}`;
-    }
+    if (j.status !== "running") { clearInterval(timer); $(result).textContent = j.status === "done" ? done(j.result) : `error: ${j.error}`; }
   }, 200);
 }
+
+$("tune-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  try {
+    const job = await api("POST", "/api/tune", formData(ev.target));
+    $("tune-result").textContent = "";
+    watchJob(job.job_id, "tune-bar", "tune-progress", "tune-result", (r) =>
+      `gains: ${Object.entries(r.gains).map(([k, v]) => `${k} = ${v.toFixed(4)}`).join(", ")}; objective ${r.objective.toPrecision(4)}`);
+  } catch (e) { say(e.message); }
+});
 
 $("campaign-form").addEventListener("submit", async (ev) => {
   ev.preventDefault();
@@ -332,20 +749,5 @@ $("campaign-form").addEventListener("submit", async (ev) => {
       Object.entries(r.summary).map(([c, js]) => `${c}: hip RMS p50 ${(js.hip.rms_p50 * DEG).toFixed(2)}°, knee ${(js.knee.rms_p50 * DEG).toFixed(2)}°, diverged ${(100 * js.hip.diverged).toFixed(0)}%`).join("; "));
   } catch (e) { say(e.message); }
 });
-
-async function showPast(id) {
-  // A past session in the same plots as the live one (every 40th sample: 25 Hz).
-  const d = await api("GET", `/api/sessions/${id}/samples?every=40`);
-  const c = d.columns, idx = (name) => c.indexOf(name);
-  const J = ["left_hip", "left_knee", "right_hip", "right_knee"];
-  buffer = d.rows.map((row) => ({
-    desired_rad: J.map((j) => row[idx(`desired_${j}_rad`)] ?? NaN),
-    measured_rad: J.map((j) => row[idx(`measured_${j}_rad`)] ?? NaN),
-    voltage_v: J.map((j) => row[idx(`voltage_${j}_v`)] ?? NaN),
-    gains: c.filter((n) => n.startsWith("gain_")).map((n) => row[idx(n)] ?? NaN),
-  }));
-  say(`session ${id}: ${d.rows.length} samples shown`);
-  drawLive();
-}
 
 (async () => { try { await enter(await api("GET", "/api/me")); } catch (e) { /* not logged in */ } })();
