@@ -15,6 +15,7 @@ Screenshots of each state go to ``test-artifacts/``."""
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import os
 import re
@@ -47,7 +48,8 @@ STARTUP_TIMEOUT_MS = 30_000
 PASSWORD = "e2e-password-1"
 CONTROL_PERIOD_S = 1e-3  # imrac serve's loop at 1 kHz
 ESTOP_BUDGET_S = CONTROL_PERIOD_S + 0.050  # issue #16: one control period + 50 ms
-LIVE_STATES = "['starting', 'running', 'paused', 'stopping']"
+# What the 60 s measurement reads from the page: [now ms, updates, messages, seq, t_s].
+MARK = "(l => [performance.now(), l.updates, l.messages, l.seq, l.t_s])(window.imracLive)"
 
 
 def _descendants(pid: int) -> set[int]:
@@ -265,7 +267,8 @@ def _record(db: Path, session_id: int) -> tuple[list[tuple[Any, ...]], list[tupl
     ).fetchall()
     rows = con.execute(
         "SELECT t_s, voltage_left_hip_v, voltage_left_knee_v, voltage_right_hip_v, "
-        "voltage_right_knee_v FROM samples WHERE session_id = ? ORDER BY k", (session_id,)
+        "voltage_right_knee_v FROM samples WHERE session_id = ? ORDER BY k",
+        (session_id,),
     ).fetchall()
     con.close()
     return events, rows
@@ -398,7 +401,7 @@ def test_clinic(server: tuple[str, Path], both_cores_busy: None, width: int) -> 
         expect(ppage.locator("#my-history tbody tr")).to_have_count(1, timeout=10_000)
         text = ppage.evaluate("document.body.innerText")
         assert "CONFIDENTIAL-NOTE" not in text
-        assert "emergency stop" not in text.lower() and "fault" not in text.lower(), text
+        assert "stop request" not in text and "fault" not in text.lower(), text  # raw causes
         expect(ppage.locator("#estop")).to_be_visible()
         _no_rad(ppage)
         _no_sideways_scroll(ppage)
@@ -460,7 +463,7 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
         page.wait_for_function("window.imracLive.n > 5", timeout=15_000)
         marks = []
         for _ in range(7):  # 0, 10, ..., 60 s
-            marks.append(page.evaluate("[performance.now(), window.imracLive.updates]"))
+            marks.append(page.evaluate(MARK))
             if len(marks) < 7:
                 page.wait_for_timeout(10_000)
         assert _state(page) == "running"
@@ -472,12 +475,15 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
             " session_id}))(window.imracLive)"
         )
         _no_page_errors(page)
-    rates = [
-        (u1 - u0) / ((t1 - t0) / 1000.0) for (t0, u0), (t1, u1) in zip(marks, marks[1:], strict=False)
+    # Per 10 s of wall time: the page's updates, the stream's messages, the samples and the
+    # session's simulated seconds (what the figures depend on when an update is missed).
+    per_s = [
+        [round((b[i] - a[i]) / ((b[0] - a[0]) / 1000.0), 2) for i in range(1, 5)]
+        for a, b in itertools.pairwise(marks)
     ]
-    (ARTIFACTS / "live-60s.json").write_text(json.dumps({"updates_per_s": rates,
-                                                         "estop_latency_s": latency}))  # fmt: skip
-    assert min(rates) >= 20.0, f"live view updates/s per 10 s: {rates}"
+    figures = {"updates, messages, samples, simulated s per s": per_s, "estop_latency_s": latency}
+    (ARTIFACTS / "live-60s.json").write_text(json.dumps(figures))
+    assert min(r[0] for r in per_s) >= 20.0, figures
     seqs = live["seqs"]
     assert live["dups"] == 0 and live["received"] == len(seqs), live["dups"]
     assert seqs == list(range(1, len(seqs) + 1)), "missing or repeated samples"

@@ -259,9 +259,15 @@ for (const [id, path] of [["pause", "pause"], ["resume", "resume"], ["stop", "st
   });
 }
 
-// The e-stop: straight to the server on the click, nothing awaited before the request.
-$("estop").addEventListener("click", () => {
-  live.estopClickEpoch = (performance.timeOrigin + performance.now()) / 1000;
+// The e-stop: straight to the server on the press (a pointer's down, as a hardware e-stop acts
+// on the press; a key's Enter or Space through the click), nothing awaited before the request.
+let estopSentAt = -Infinity;
+function emergencyStop(ev) {
+  if (ev.type === "pointerdown" && ev.button !== 0) return;
+  const now = performance.now();
+  if (ev.type === "click" && now - estopSentAt < 1000) return; // the click after its own press
+  estopSentAt = now;
+  live.estopClickEpoch = (performance.timeOrigin + now) / 1000;
   fetch("/api/sessions/live/estop", { method: "POST", credentials: "same-origin", headers: { "X-CSRF-Token": csrf || "" } })
     .then(async (r) => {
       const d = await r.json().catch(() => null);
@@ -269,7 +275,9 @@ $("estop").addEventListener("click", () => {
       say(r.status === 404 ? "No session is running." : `Emergency stop: ${clinical((d && d.detail) || r.statusText)}`);
     })
     .catch((e) => say(`Emergency stop not confirmed by the server (${e.message}): switch the device off.`));
-});
+}
+$("estop").addEventListener("pointerdown", emergencyStop);
+$("estop").addEventListener("click", emergencyStop);
 
 // ------------------------------------------------------------- live feed
 
@@ -473,6 +481,7 @@ function makePlots() {
     axes: [{ label: "session", incrs: [1, 2, 5, 10, 20, 50, 100], grid: { show: true, stroke: "#e3e7ec" } },
       { label: "RMS error (°)", grid: { show: true, stroke: "#e3e7ec" }, size: 50 }],
   });
+  $("gains-box").addEventListener("toggle", () => { resizePlots(); drawLive(); });
   let t = null;
   window.addEventListener("resize", () => { clearTimeout(t); t = setTimeout(resizePlots, 100); });
 }
@@ -515,7 +524,7 @@ function drawLive() {
   const last = buffer[buffer.length - 1];
   const ng = last && last.gains ? last.gains.length : 0;
   gainsPlotFor(ng);
-  if (ng) plots["plot-gains"].setData([t, ...last.gains.map((_, g) => buffer.map((x) => x.gains[g]))]);
+  if (ng && $("gains-box").open) plots["plot-gains"].setData([t, ...last.gains.map((_, g) => buffer.map((x) => x.gains[g]))]);
   const now = performance.now();
   if (last && now - lastCaption > 500) { lastCaption = now; captions(last, lim); }
 }
