@@ -187,6 +187,9 @@ def _no_page_errors(page: Any) -> None:
 
 
 def _shot(page: Any, name: str) -> None:
+    # The page redraws only the plots on screen (they come up to date as they scroll into
+    # view); a full-page screenshot shows them all, so all are drawn first.
+    page.evaluate("window.imracDrawAll && window.imracDrawAll()")
     page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
 
 
@@ -250,14 +253,20 @@ def _start(page: Any, duration_s: float) -> dict[str, Any]:
     return dict(answer)
 
 
-def _estop_latency(page: Any) -> float:
-    """Press the e-stop; seconds from the click to the loop commanding zero duty."""
+def _estop_latency(page: Any) -> tuple[float, float]:
+    """Press the e-stop; seconds from the press to the loop commanding zero duty, and of that
+    from the press to the server taking the request."""
     page.click("#estop")
-    page.wait_for_function("window.imracLive.estop && window.imracLive.estop.acted_epoch",
-                           timeout=15_000)  # fmt: skip
+    page.wait_for_function(
+        "window.imracLive.estop && window.imracLive.estop.acted_epoch && window.imracLive"
+        ".estopResponse",
+        timeout=15_000,
+    )
     live = page.evaluate("window.imracLive")
     assert live["estopClickEpoch"], live
-    return float(live["estop"]["acted_epoch"]) - float(live["estopClickEpoch"])
+    pressed = float(live["estopClickEpoch"])
+    acted = float(live["estop"]["acted_epoch"])
+    return acted - pressed, float(live["estopResponse"]["requested_epoch"]) - pressed
 
 
 def _record(db: Path, session_id: int) -> tuple[list[tuple[Any, ...]], list[tuple[Any, ...]]]:
@@ -407,7 +416,10 @@ def test_clinic(server: tuple[str, Path], both_cores_busy: None, width: int) -> 
         _no_sideways_scroll(ppage)
         _shot(ppage, f"{tag}-9-patient")
         _no_page_errors(ppage)
-    assert latency <= ESTOP_BUDGET_S, f"e-stop (paused): {latency * 1e3:.1f} ms click to zero duty"
+    assert latency[0] <= ESTOP_BUDGET_S, (
+        f"e-stop (paused): {latency[0] * 1e3:.1f} ms press to zero duty "
+        f"({latency[1] * 1e3:.1f} ms of it press to server)"
+    )
     # The motors: from the period the e-stop was seen, every recorded voltage is zero.
     events, rows = _record(db, session_id)
     t_fault = next(t for t, kind, cause in events if kind == "fault" and "emergency" in cause)
@@ -481,14 +493,17 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
         [round((b[i] - a[i]) / ((b[0] - a[0]) / 1000.0), 2) for i in range(1, 5)]
         for a, b in itertools.pairwise(marks)
     ]
-    figures = {"updates, messages, samples, simulated s per s": per_s, "estop_latency_s": latency}
+    figures = {"updates, messages, samples, simulated s per s": per_s, "estop_s": latency}
     (ARTIFACTS / "live-60s.json").write_text(json.dumps(figures))
     assert min(r[0] for r in per_s) >= 20.0, figures
     seqs = live["seqs"]
     assert live["dups"] == 0 and live["received"] == len(seqs), live["dups"]
     assert seqs == list(range(1, len(seqs) + 1)), "missing or repeated samples"
     assert len(seqs) >= 60 * 20
-    assert latency <= ESTOP_BUDGET_S, f"e-stop (running): {latency * 1e3:.1f} ms click to zero duty"
+    assert latency[0] <= ESTOP_BUDGET_S, (
+        f"e-stop (running): {latency[0] * 1e3:.1f} ms press to zero duty "
+        f"({latency[1] * 1e3:.1f} ms of it press to server)"
+    )
     events, rows = _record(db, int(live["session_id"]))
     t_fault = next(t for t, kind, cause in events if kind == "fault" and "emergency" in cause)
     assert all(v == 0.0 for r in rows if r[0] >= t_fault - 1e-9 for v in r[1:])

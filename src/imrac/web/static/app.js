@@ -455,6 +455,7 @@ function makePlot(id, yLabel, ser, extra = {}) {
   const el = $(id);
   el.replaceChildren();
   plots[id] = new uPlot({ ...plotOpts(el, yLabel, ser), ...extra }, [[], ...ser.map(() => [])], el);
+  if (watcher) { watcher.unobserve(el); watcher.observe(el); }
 }
 
 function angleSeries() {
@@ -509,6 +510,22 @@ function limits() {
 }
 function setLimits() { if (isPhysio() && buffer.length) drawLive(); }
 
+// Only the plots on screen are redrawn (a tablet shows one or two at a time): the page's drawing
+// shares the machine with the control loop.  A plot coming into view is drawn at once.
+const onScreen = new Set();
+const watcher = typeof IntersectionObserver === "undefined" ? null : new IntersectionObserver((entries) => {
+  let more = false;
+  for (const e of entries) {
+    if (e.isIntersecting) { more = more || !onScreen.has(e.target.id); onScreen.add(e.target.id); }
+    else onScreen.delete(e.target.id);
+  }
+  if (more && buffer.length) drawLive();
+});
+const drawn = (id) => !watcher || onScreen.has(id);
+// Every plot at once (the browser tests' full-page screenshots, where nothing scrolls).
+window.imracDrawAll = () => { const keep = [...onScreen]; for (const id of Object.keys(plots)) onScreen.add(id);
+  drawLive(); onScreen.clear(); for (const id of keep) onScreen.add(id); };
+
 function drawLive() {
   if (!plots["plot-hip"]) return;
   const t = buffer.map((x) => x.t_s);
@@ -516,15 +533,15 @@ function drawLive() {
   const lim = limits();
   const flat = (v) => buffer.map(() => (Number.isFinite(v) ? v : null));
   for (const [id, l, r, rom] of [["plot-hip", 0, 2, lim && lim.hip], ["plot-knee", 1, 3, lim && lim.knee]]) {
-    plots[id].setData([t, col("measured_rad", l), col("desired_rad", l), col("measured_rad", r), col("desired_rad", r),
+    if (drawn(id)) plots[id].setData([t, col("measured_rad", l), col("desired_rad", l), col("measured_rad", r), col("desired_rad", r),
       flat(rom ? rom[0] : NaN), flat(rom ? rom[1] : NaN)]);
   }
-  plots["plot-err"].setData([t, ...[0, 1, 2, 3].map((j) => buffer.map((x) => (x.desired_rad[j] - x.measured_rad[j]) * DEG))]);
-  plots["plot-volt"].setData([t, ...[0, 1, 2, 3].map((j) => col("voltage_v", j, 1))]);
+  if (drawn("plot-err")) plots["plot-err"].setData([t, ...[0, 1, 2, 3].map((j) => buffer.map((x) => (x.desired_rad[j] - x.measured_rad[j]) * DEG))]);
+  if (drawn("plot-volt")) plots["plot-volt"].setData([t, ...[0, 1, 2, 3].map((j) => col("voltage_v", j, 1))]);
   const last = buffer[buffer.length - 1];
   const ng = last && last.gains ? last.gains.length : 0;
   gainsPlotFor(ng);
-  if (ng && $("gains-box").open) plots["plot-gains"].setData([t, ...last.gains.map((_, g) => buffer.map((x) => x.gains[g]))]);
+  if (ng && $("gains-box").open && drawn("plot-gains")) plots["plot-gains"].setData([t, ...last.gains.map((_, g) => buffer.map((x) => x.gains[g]))]);
   const now = performance.now();
   if (last && now - lastCaption > 500) { lastCaption = now; captions(last, lim); }
 }
