@@ -232,7 +232,7 @@ def _state(page: Any) -> str:
 
 
 def _wait_state(page: Any, state: str, timeout_ms: int = 15_000) -> None:
-    page.wait_for_function(f"window.imracLive && window.imracLive.state === '{state}'",
+    page.wait_for_function(f"() => window.imracLive && window.imracLive.state === '{state}'",
                            timeout=timeout_ms)  # fmt: skip
 
 
@@ -258,7 +258,7 @@ def _estop_latency(page: Any) -> tuple[float, float]:
     from the press to the server taking the request."""
     page.click("#estop")
     page.wait_for_function(
-        "window.imracLive.estop && window.imracLive.estop.acted_epoch && window.imracLive"
+        "() => window.imracLive.estop && window.imracLive.estop.acted_epoch && window.imracLive"
         ".estopResponse",
         timeout=15_000,
     )
@@ -343,7 +343,7 @@ def test_clinic(server: tuple[str, Path], both_cores_busy: None, width: int) -> 
         assert answer["standby"] in ("ready", "warming"), answer
         _wait_state(page, "running", STARTUP_TIMEOUT_MS)
         expect(page.locator("#start")).to_be_disabled()
-        page.wait_for_function("window.imracLive.t_s > 4", timeout=15_000)  # > 1 stride
+        page.wait_for_function("() => window.imracLive.t_s > 4", timeout=15_000)  # > 1 stride
         expect(page.locator("#state-label")).to_have_text("Running")
         expect(page.locator("#state-detail")).to_contain_text("Grace Hopper")
         expect(page.locator("#fault")).to_be_hidden()
@@ -472,7 +472,7 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
         _create_patient(page, "Grace Hopper", "R-1001")
         _start(page, 80)
         _wait_state(page, "running", STARTUP_TIMEOUT_MS)
-        page.wait_for_function("window.imracLive.n > 5", timeout=15_000)
+        page.wait_for_function("() => window.imracLive.n > 5", timeout=15_000)
         marks = []
         for _ in range(7):  # 0, 10, ..., 60 s
             marks.append(page.evaluate(MARK))
