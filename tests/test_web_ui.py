@@ -119,12 +119,14 @@ def test_poll_fallback_draws_each_sample_once() -> None:
     server ignoring it) are drawn once: the old page drew 56 entries for 2 samples."""
     both = [_sample(1, 0.04), _sample(2, 0.08)]
     with _page("physiotherapist", None, lambda since: _live(7, "running", both)) as page:
-        page.wait_for_function("() => window.imracLive && window.imracLive.messages > 20",
+        page.wait_for_function("() => window.imracLive && window.imracLive.n >= 2",
                                timeout=15_000)  # fmt: skip
+        page.wait_for_timeout(1000)  # ~25 more polls
+        assert page.evaluate("window.imracLive.n") == 2
         live = page.evaluate("window.imracLive")
         assert live["mode"] == "poll"
         assert live["seqs"] == [1, 2] and live["n"] == 2, live
-        assert live["dups"] > 0  # the mock did repeat them
+        assert live["dups"] > 0 and live["messages"] > 10  # the mock did repeat them
         assert page.locator("#state-label").inner_text() == "Running"
 
 
