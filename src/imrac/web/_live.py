@@ -77,6 +77,7 @@ def build_plan(settings: dict[str, Any]) -> dict[str, Any]:
         plan_session,
         robust_options,
     )
+    from ..plants import JointModel
     from ..runtime.safety import SafetyConfig
     from ..trajectories import RangeOfMotion
 
@@ -87,10 +88,16 @@ def build_plan(settings: dict[str, Any]) -> dict[str, Any]:
     design = None
     if settings.get("controller_spec") is not None:
         design = ControllerSpec.from_dict(settings["controller_spec"])
+    # The patient's own models (a design made for their body), else the family's.
+    models = {
+        j: JointModel(float(c[0]), float(c[1]), float(c[2]), float(c[3]), float(c[4]),
+                      name=f"body:{j}")
+        for j, c in settings.get("models", {}).items()
+    }  # fmt: skip
     cfg = GaitExperiment(
         family=settings["family"], controllers=(settings["controller"],), dt=dt,
         stride_s=settings["stride_s"], amplitude=amp, duration_s=settings["duration_s"],
-        options=robust_options(settings["family"]), design=design,
+        options=robust_options(settings["family"]), design=design, models=models or None,
     )  # fmt: skip
     spec = controller_spec(cfg, settings["controller"])
     plan = plan_session(spec, Exercise(
@@ -196,6 +203,13 @@ def _session_main(
     # Ctrl-C in the server's terminal reaches its whole process group: a standby leaves its
     # dismissal to the server.
     interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    writer = None
+    if warm:
+        # The recorder's writer process too, started now (its interpreter's start-up would
+        # otherwise be most of the session's); it waits for the session it records.
+        from ..store import SessionWriter
+
+        writer = SessionWriter()
     msg: Any = _warm_up(jobs) if warm else _PENDING
     ready.set()
     while msg is _PENDING:
@@ -204,17 +218,23 @@ def _session_main(
         except queue.Empty:
             pass
     if msg is None:
+        if writer is not None:
+            writer.dismiss()
         return
     with lock:
         in_session[0] = True
     signal.signal(signal.SIGINT, interrupt)
     settings, db = msg
-    _run_session(settings, db, stop, estop, paused, feed, done)
+    try:
+        _run_session(settings, db, stop, estop, paused, feed, done, writer)
+    finally:
+        if writer is not None:
+            writer.dismiss()  # if the session did not take it
 
 
 def _run_session(
     settings: dict[str, Any], db: str, stop: Any, estop: Any, paused: Any,
-    feed: Any, done: Any,
+    feed: Any, done: Any, writer: Any = None,
 ) -> None:  # fmt: skip
     """One session: build, open the device, record, run; report back on ``done``."""
     from ..hw.device import open_device
@@ -232,7 +252,7 @@ def _run_session(
             "planned_duration_s": settings["duration_s"], "trajectory": plan["description"],
             "patient_id": settings["patient_id"],
             "settings": {**settings, "initial_gains": plan["initial_gains"]},
-        })  # fmt: skip
+        }, writer=writer)  # fmt: skip
     except Exception as exc:
         done.put(("error", f"{type(exc).__name__}: {exc}"))
         return
