@@ -31,6 +31,8 @@ from typing import Any
 
 import pytest
 
+from .conftest import require
+
 pytestmark = pytest.mark.browser
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -139,7 +141,9 @@ def server(tmp_path: Path) -> Iterator[tuple[str, Path]]:
 def both_cores_busy() -> Iterator[None]:
     """``stress-ng --cpu 2`` beside the test (issue #16's measurement conditions)."""
     stress = shutil.which("stress-ng")
-    assert stress, "stress-ng is needed for the measurements under load (scripts/test installs it)"
+    require(stress is not None, "stress-ng", "the measurements under load run beside "
+            "`stress-ng --cpu 2` (scripts/test installs it)")  # fmt: skip
+    assert stress is not None
     p = subprocess.Popen([stress, "--cpu", "2", "--timeout", "900", "--quiet"],
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     time.sleep(0.5)

@@ -17,6 +17,8 @@ from urllib.parse import parse_qs, urlparse
 
 import pytest
 
+pytestmark = pytest.mark.browser
+
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 STATIC = Path(str(resources.files("imrac.web") / "static"))
 ORIGIN = "http://imrac.test"
