@@ -49,6 +49,10 @@ ENV = {
 # `stress-ng --cpu 2`, the higher figures when the first session catches the standby still
 # warming up).  Playwright's default 5 s is below the loaded figures; 30 s leaves ~4x margin.
 STARTUP_TIMEOUT_MS = 30_000
+# Waits on the session's progress: the virtual device's simulated time runs behind the wall
+# clock on a loaded machine (measured 0.55-0.8x beside `stress-ng --cpu 2`, 0.15-0.25x with
+# other test suites beside too, load average 13): 4 simulated seconds took 27 s of wall time.
+PROGRESS_TIMEOUT_MS = 90_000
 PASSWORD = "e2e-password-1"
 CONTROL_PERIOD_S = 1e-3  # imrac serve's loop at 1 kHz
 ESTOP_BUDGET_S = CONTROL_PERIOD_S + 0.050  # issue #16: one control period + 50 ms
@@ -237,7 +241,7 @@ def _state(page: Any) -> str:
     return str(page.evaluate("window.imracLive.state"))
 
 
-def _wait_state(page: Any, state: str, timeout_ms: int = 15_000) -> None:
+def _wait_state(page: Any, state: str, timeout_ms: int = PROGRESS_TIMEOUT_MS) -> None:
     page.wait_for_function(f"() => window.imracLive && window.imracLive.state === '{state}'",
                            timeout=timeout_ms)  # fmt: skip
 
@@ -311,6 +315,7 @@ def test_clinic(server: tuple[str, Path], both_cores_busy: None, width: int) -> 
         ada.locator("button.archive").click()
         expect(page.locator("#confirm")).to_be_visible()
         expect(page.locator("#confirm-text")).to_contain_text("Ada Lovelace")
+        page.locator("#estop").click(trial=True, timeout=2000)  # not behind a modal
         _shot(page, f"{tag}-2-archive-confirm")
         page.click("#confirm-cancel")
         expect(ada).to_have_count(1)
@@ -349,7 +354,8 @@ def test_clinic(server: tuple[str, Path], both_cores_busy: None, width: int) -> 
         assert answer["standby"] in ("ready", "warming"), answer
         _wait_state(page, "running", STARTUP_TIMEOUT_MS)
         expect(page.locator("#start")).to_be_disabled()
-        page.wait_for_function("() => window.imracLive.t_s > 4", timeout=15_000)  # > 1 stride
+        # More than one stride: the summary has tracking figures.
+        page.wait_for_function("() => window.imracLive.t_s > 4", timeout=PROGRESS_TIMEOUT_MS)
         expect(page.locator("#state-label")).to_have_text("Running")
         expect(page.locator("#state-detail")).to_contain_text("Grace Hopper")
         expect(page.locator("#fault")).to_be_hidden()
@@ -452,7 +458,7 @@ def test_estop_while_starting(server: tuple[str, Path], both_cores_busy: None) -
         _shot(page, "starting-1-before-estop")
         page.click("#estop")
         was = _state(page)
-        _wait_state(page, "ended", STARTUP_TIMEOUT_MS)
+        _wait_state(page, "ended", STARTUP_TIMEOUT_MS + PROGRESS_TIMEOUT_MS)
         assert page.evaluate("window.imracLive.outcome") == "estop"
         expect(page.locator("#state-label")).to_have_text("Ended: emergency stop")
         expect(page.locator("#fault")).to_contain_text("Emergency stop")
@@ -478,7 +484,7 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
         _create_patient(page, "Grace Hopper", "R-1001")
         _start(page, 80)
         _wait_state(page, "running", STARTUP_TIMEOUT_MS)
-        page.wait_for_function("() => window.imracLive.n > 5", timeout=15_000)
+        page.wait_for_function("() => window.imracLive.n > 5", timeout=PROGRESS_TIMEOUT_MS)
         marks = []
         for _ in range(7):  # 0, 10, ..., 60 s
             marks.append(page.evaluate(MARK))

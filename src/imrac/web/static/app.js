@@ -167,7 +167,7 @@ function confirmDialog(text, ok) {
     $("confirm-text").textContent = text; $("confirm-ok").textContent = ok;
     d.addEventListener("close", () => resolve(d.returnValue === "ok"), { once: true });
     d.returnValue = "";
-    d.showModal();
+    d.show(); // not modal: the e-stop stays available while a confirmation is open
     $("confirm-cancel").focus();
   });
 }
@@ -454,7 +454,9 @@ function plotOpts(el, yLabel, ser) {
 function makePlot(id, yLabel, ser, extra = {}) {
   const el = $(id);
   el.replaceChildren();
-  plots[id] = new uPlot({ ...plotOpts(el, yLabel, ser), ...extra }, [[], ...ser.map(() => [])], el);
+  // Empty, a plot still shows its axes and grid (0 to 10 s) rather than a blank area.
+  const empty = extra.scales ? [[], ...ser.map(() => [])] : [[0, WINDOW_S], ...ser.map(() => [null, null])];
+  plots[id] = new uPlot({ ...plotOpts(el, yLabel, ser), ...extra }, empty, el);
   if (watcher) { watcher.unobserve(el); watcher.observe(el); }
 }
 
