@@ -22,7 +22,11 @@ window.imracLive = live;
 
 const $ = (id) => document.getElementById(id);
 function show(id, on) { $(id).classList.toggle("hidden", !on); }
-function say(text) { const m = $("message"); m.textContent = text || ""; show("message", !!text); }
+let sayTimer = null;
+function say(text) { // a passing message: it goes after 15 s (the state and the faults stay)
+  const m = $("message"); m.textContent = text || ""; show("message", !!text);
+  clearTimeout(sayTimer); if (text) sayTimer = setTimeout(() => show("message", false), 15000);
+}
 function banner(text) { const f = $("fault"); f.textContent = text || ""; show("fault", !!text); }
 const isPhysio = () => me && me.role === "physiotherapist";
 const fmt = (v, d = 1) => (Number.isFinite(v) ? v.toFixed(d).replace(/^-(0\.?0*)$/, "$1") : "—");
@@ -296,7 +300,9 @@ function connect() {
   };
   // EventSource reconnects by itself (Last-Event-ID: the server resumes after it); a server
   // without the stream answers an error at once: poll instead, one request at a time.
-  es.onerror = () => { if (!good) fallBack(); };
+  // A stream the browser gave up on (an answer other than 200: it does not reconnect then)
+  // is replaced by polling too, never left silent.
+  es.onerror = () => { if (!good || es.readyState === EventSource.CLOSED) fallBack(); };
   function fallBack() { es.close(); source = null; if (live.mode !== "poll") poll(); }
 }
 
@@ -310,6 +316,7 @@ async function poll() {
       d = { ...s, samples: s.samples || [] };
       if (d.session_id !== live.session_id) d.samples = []; // new session: re-read from its start
     } catch (e) {
+      if (e.status === 401) { say("Your login has expired: log in again."); live.mode = "logged out"; return; }
       d = { session_id: null, state: "idle", samples: [] };
     }
     const changed = d.session_id !== live.session_id;
