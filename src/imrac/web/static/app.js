@@ -447,7 +447,16 @@ function series(label, colour, dash, width = 2) {
 function plotOpts(el, yLabel, ser) {
   return {
     width: Math.max(260, el.clientWidth || 300), height: 220,
-    scales: { x: { time: false } },
+    // A session's first instants (or one sample) still get a readable window: at least 1 s of
+    // time and a y range of at least 2 units around the values.
+    scales: {
+      x: { time: false, range: (u, lo, hi) => (lo == null ? [0, WINDOW_S] : hi - lo < 1 ? [lo, lo + 1] : [lo, hi]) },
+      y: { range: (u, lo, hi) => {
+        if (lo == null) return [-1, 1];
+        const pad = Math.max(1, (hi - lo) * 0.05);
+        return [lo - pad, hi + pad];
+      } },
+    },
     axes: [
       { label: "time (s)", grid: { show: true, stroke: "#e3e7ec" }, ticks: { show: true } },
       { label: yLabel, grid: { show: true, stroke: "#e3e7ec" }, ticks: { show: true }, size: 50 },
@@ -547,6 +556,11 @@ function drawLive() {
   }
   if (drawn("plot-err")) plots["plot-err"].setData([t, ...[0, 1, 2, 3].map((j) => buffer.map((x) => (x.desired_rad[j] - x.measured_rad[j]) * DEG))]);
   if (drawn("plot-volt")) plots["plot-volt"].setData([t, ...[0, 1, 2, 3].map((j) => col("voltage_v", j, 1))]);
+  if (t.length === 1) { // one sample (a session stopped at its start): a 1 s window around it
+    for (const id of ["plot-hip", "plot-knee", "plot-err", "plot-volt"]) {
+      if (drawn(id)) plots[id].setScale("x", { min: t[0], max: t[0] + 1 });
+    }
+  }
   const last = buffer[buffer.length - 1];
   const ng = last && last.gains ? last.gains.length : 0;
   gainsPlotFor(ng);
