@@ -448,12 +448,12 @@ function plotOpts(el, yLabel, ser) {
   return {
     width: Math.max(260, el.clientWidth || 300), height: 220,
     // A session's first instants (or one sample) still get a readable window: at least 1 s of
-    // time and a y range of at least 2 units around the values.
+    // time, and a flat trace a y range of ±1 around it.
     scales: {
       x: { time: false, range: (u, lo, hi) => (lo == null ? [0, WINDOW_S] : hi - lo < 1 ? [lo, lo + 1] : [lo, hi]) },
       y: { range: (u, lo, hi) => {
         if (lo == null) return [-1, 1];
-        const pad = Math.max(1, (hi - lo) * 0.05);
+        const pad = hi - lo > 1e-9 ? (hi - lo) * 0.05 : 1; // flat: ±1 around it
         return [lo - pad, hi + pad];
       } },
     },
