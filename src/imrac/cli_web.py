@@ -138,6 +138,11 @@ def _cmd_serve(args: argparse.Namespace) -> int:
             app = create_app(db, devices=devices)
     except Exception as exc:  # an unreachable server, a locked or corrupt file
         raise _store_error(db, exc) from None
+    from .web import prefer_cpu
+
+    # Before other work of this machine where the system allows it (root): under load an
+    # e-stop's request is handled first (docs/web.md, "E-stop timing").
+    prefer_cpu()
     # A live stream ends by itself within seconds (the page reconnects): shutting down never
     # waits long for one.
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning",

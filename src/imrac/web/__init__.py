@@ -2,5 +2,6 @@
 (``imrac serve``)."""
 
 from ._app import DEFAULT_DEVICES, check_devices, create_app, hash_password
+from ._live import prefer_cpu
 
-__all__ = ["DEFAULT_DEVICES", "check_devices", "create_app", "hash_password"]
+__all__ = ["DEFAULT_DEVICES", "check_devices", "create_app", "hash_password", "prefer_cpu"]

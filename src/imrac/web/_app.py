@@ -34,7 +34,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from ..store import StoreError, engine_for, list_sessions, load_session, write_session
 from ._history import PLAIN_OUTCOME, summarize
-from ._live import FEED_PERIOD_S, LiveSession
+from ._live import LiveSession
 from ._models import Design, LoginAttempt, Patient, User, WebSession
 
 __all__ = ["DEFAULT_DEVICES", "check_devices", "create_app", "hash_password"]
@@ -633,9 +633,9 @@ def create_app(
         (``idle`` when none, or another patient's).  Each message's id is
         ``SESSION:SEQ``, the cursor: a reconnecting browser sends it back (``Last-Event-ID``)
         and the stream resumes after it, so no sample is sent twice or skipped.  A message
-        comes with new samples (at most every :data:`FEED_PERIOD_S`), on a change of state, or
-        once a second.  A stream ends after :data:`STREAM_S` (the browser reconnects at once),
-        so a server shutting down never waits on it."""
+        comes with each new feed entry (one every 40 ms of wall time), on a change of state,
+        or once a second.  A stream ends after :data:`STREAM_S` (the browser reconnects at
+        once), so a server shutting down never waits on it."""
         user = auth[0]
         resume_sid, resume_seq = None, since
         if last_event_id:
@@ -667,7 +667,12 @@ def create_app(
                     sid = msg["session_id"] if msg["session_id"] is not None else ""
                     yield f"id: {sid}:{seq}\ndata: {json.dumps(msg)}\n\n"
                     sent_at, last_sig = now, sig
-                time.sleep(FEED_PERIOD_S)
+                # Wake for the next feed entry (sent as it comes: ~25 a second), a change of
+                # state (checked 5 times a second) or the heartbeat.
+                if cur is None or not cur.running:
+                    time.sleep(0.2)
+                else:
+                    cur.wait_news(seq, 0.2)
 
         return StreamingResponse(events(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-store"})  # fmt: skip

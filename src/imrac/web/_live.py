@@ -36,9 +36,31 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["LiveSession", "Pausable", "build_plan", "serve_with_standby"]
+__all__ = [
+    "PREFERRED_NICE",
+    "LiveSession",
+    "Pausable",
+    "build_plan",
+    "prefer_cpu",
+    "serve_with_standby",
+]
 
 FEED_PERIOD_S = 0.04  # 25 Hz to the browser
+
+
+PREFERRED_NICE = -10
+"""The niceness the server and a session's loop take when the system allows it (root or
+CAP_SYS_NICE): under load the e-stop's path, the HTTP request and the loop's next period, is
+then served before background work."""
+
+
+def prefer_cpu(nice: int = PREFERRED_NICE) -> bool:
+    """Lower this process's niceness to ``nice`` if permitted; True if it did."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except (PermissionError, OSError):
+        return False
+    return True
 
 
 class Pausable:
@@ -224,6 +246,7 @@ def _session_main(
     with lock:
         in_session[0] = True
     signal.signal(signal.SIGINT, interrupt)
+    prefer_cpu()  # the control loop before any other work of the machine, where allowed
     settings, db = msg
     try:
         _run_session(settings, db, stop, estop, paused, feed, done, writer)
@@ -267,6 +290,9 @@ def _run_session(
     recorder.mark_start()
     stride = settings["stride_s"]
     duration = settings["duration_s"]
+    # The feed is decimated on the wall clock, not the session's time: a simulated session
+    # that runs behind the wall under load still gives the page 25 entries a second (each
+    # the latest period), and every faulted period is sent.
     last = [-1.0]
     t0 = [float("nan")]  # the loop's t = 0 on the monotonic clock (perf_counter: the same here)
 
@@ -274,9 +300,10 @@ def _run_session(
         t0[0] = t
 
     def on_sample(s: Any) -> None:
-        if s.t_s - last[0] < FEED_PERIOD_S and s.faults == 0:
+        now = time.perf_counter()
+        if now - last[0] < FEED_PERIOD_S and s.faults == 0:
             return
-        last[0] = s.t_s
+        last[0] = now
         try:
             feed.put_nowait({
                 "t_s": round(s.t_s, 4), "t0_monotonic": t0[0],
@@ -459,6 +486,7 @@ class LiveSession:
     _proc: Any = None
     _events: dict[str, Any] = field(default_factory=dict)
     _ended: threading.Event = field(default_factory=threading.Event)
+    _news: threading.Condition = field(default_factory=threading.Condition)
 
     @property
     def running(self) -> bool:
@@ -528,6 +556,8 @@ class LiveSession:
             # warm-up would take CPU from the control loop).
             _STANDBY.replenish()
             self._ended.set()
+            with self._news:
+                self._news.notify_all()
 
     def _follow(self, feed: Any, done: Any) -> None:
         while True:
@@ -571,6 +601,14 @@ class LiveSession:
             x["seq"] = self._seq
             self.feed.append(x)
             self.last_t_s = x.get("t_s")
+        with self._news:
+            self._news.notify_all()
+
+    def wait_news(self, seq: int, timeout: float) -> None:
+        """Return when the feed has an entry after ``seq``, the session has ended, or after
+        ``timeout`` s (the live stream sends each entry as it comes, not on a timer)."""
+        with self._news:
+            self._news.wait_for(lambda: self._seq > seq or self._ended.is_set(), timeout)
 
     def estop_info(self) -> dict[str, Any] | None:
         """The e-stop, if one was asked for: when (wall-clock epoch), by whom, in which state,
