@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import check_period
 from ..control._kernels import (
     MIT2019_CODE,
     MIT2023_CODE,
@@ -30,6 +31,7 @@ from ..control._kernels import (
     controller_step_batch,
 )
 from ..control._pid import PIDState
+from ..defaults import SUPPLY_V
 from ..plants._batch import as_plant_batch
 from ._reference import (
     AdaptiveError,
@@ -192,7 +194,7 @@ class _MITBase:
     rates: FloatArray
     dt: float = 1e-3
     derivative_filter_s: float = 2e-3
-    u_max: float | None = 12.0
+    u_max: float | None = SUPPLY_V
     options: AdaptiveOptions = field(default_factory=AdaptiveOptions)
     _code: int = field(init=False, repr=False, compare=False, default=-1)
     _P: FloatArray = field(
@@ -212,8 +214,7 @@ class _MITBase:
             raise AdaptiveError("initial gains must be finite")
         object.__setattr__(self, "initial_gains", g0)
         object.__setattr__(self, "rates", _check_positive_vector("adaptation gains", self.rates, n))
-        if not (np.isfinite(self.dt) and self.dt > 0):
-            raise AdaptiveError(f"control period dt must be positive, got {self.dt!r}")
+        object.__setattr__(self, "dt", check_period(self.dt, AdaptiveError))
         if abs(self.reference.dt - self.dt) > 1e-12:
             raise AdaptiveError("reference model and controller have different periods")
         for bound in (self.options.lower, self.options.upper):

@@ -15,13 +15,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..defaults import MAX_AMPLITUDE
 from ..errors import InputError
-from ..experiments._gait import CONTROLLERS, JOINTS, GaitExperiment, joint_controllers
-from ..plants._chain import ActuatorChain, SensorChain
-from ..plants._joint import preset_family
-from ..plants._leg import PHYSICAL_PARAMETERS, LegModel, LegParams, scale_leg, virtual_leg
-from ..sim._sampled import ZOHPlant
-from ..sim._stats import TrackingStats, leg_tracking_stats, tracking_stats
+from ..experiments import CONTROLLERS, JOINTS, GaitExperiment, joint_controllers
+from ..plants import (
+    PHYSICAL_PARAMETERS,
+    ActuatorChain,
+    LegModel,
+    LegParams,
+    SensorChain,
+    preset_family,
+    scale_leg,
+    virtual_leg,
+)
+from ..sim import TrackingStats, ZOHPlant, leg_tracking_stats, tracking_stats
 from ..trajectories import gait_reference
 
 FloatArray = NDArray[np.float64]
@@ -140,8 +147,10 @@ class CampaignSpec:
                 raise CampaignError(f"{name} must be positive, got {v!r}")
         if self.duration_s / self.dt > 10_000_000:
             raise CampaignError("duration / dt beyond 10 million periods")
-        if not (math.isfinite(self.amplitude) and 0.0 <= self.amplitude <= 1.5):
-            raise CampaignError(f"amplitude must be in [0, 1.5], got {self.amplitude!r}")
+        if not (math.isfinite(self.amplitude) and 0.0 <= self.amplitude <= MAX_AMPLITUDE):
+            raise CampaignError(
+                f"amplitude must be in [0, {MAX_AMPLITUDE:g}], got {self.amplitude!r}"
+            )
         if not (isinstance(self.chunk, int) and 1 <= self.chunk <= MAX_CHUNK):
             raise CampaignError(f"chunk must be 1..{MAX_CHUNK:,} plants, got {self.chunk!r}")
         if not (isinstance(self.seed, int) and self.seed >= 0):

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .._outputs import atomic_output, atomic_write_text
-from ..metrics._json import json_value
+from ..metrics import json_value
 from ._core import CampaignError, CampaignSpec, chunk_seed, run_chunk, summarise
 
 __all__ = ["CampaignResult", "run_campaign"]
@@ -41,6 +41,13 @@ class CampaignResult:
     skipped: list[int] = field(default_factory=list)
     wall_s: float = 0.0
     executor: str = "local"
+
+    def plot(self) -> dict[str, Any]:
+        """``rms_hist`` and ``rms_box`` figures (:func:`imrac.plotting.campaign_figures`;
+        matplotlib imported only when called)."""
+        from ..plotting import campaign_figures
+
+        return campaign_figures(self)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (``imrac campaign --json``)."""

@@ -20,7 +20,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..plants._chain import voltage_to_pwm
+from ..defaults import SUPPLY_V
+from ..plants import voltage_to_pwm
 from .protocol import (
     NUM_MOTORS,
     Command,
@@ -44,7 +45,7 @@ from .transport import (
 from .virtual import VirtualExoskeleton
 
 if TYPE_CHECKING:
-    from ..plants._joint import JointModel
+    from ..plants import JointModel
 
 FloatArray = NDArray[np.float64]
 
@@ -113,7 +114,7 @@ class Device:
         self,
         transport: Transport,
         counts_per_rev: int = 8192,
-        v_max: float = 12.0,
+        v_max: float = SUPPLY_V,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if counts_per_rev <= 0:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from .._checks import check_period
 from .._choices import CRITERIA as CRITERIA
 from .._choices import Criterion as Criterion
 from ..control._pid import LinearController
@@ -31,8 +32,7 @@ class SimulationError(InputError):
 
 def sample_times(t_end: float, dt: float) -> FloatArray:
     """Sample grid ``0, dt, 2 dt, ...`` up to and including ``t_end`` (within dt/1e6)."""
-    if not (np.isfinite(dt) and dt > 0):
-        raise SimulationError(f"time step dt must be positive, got {dt!r}")
+    dt = check_period(dt, SimulationError, "time step dt")
     if not (np.isfinite(t_end) and t_end > 0):
         raise SimulationError(f"horizon t_end must be positive, got {t_end!r}")
     if dt > t_end:
