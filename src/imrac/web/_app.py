@@ -1,11 +1,13 @@
 """The clinician and patient interface: a FastAPI application over the runtime and the store.
 
 Security: accounts with argon2id password hashes, roles ``physiotherapist`` and ``patient``; a
-login gives a random session token in an HttpOnly, SameSite=Strict cookie and a CSRF token that
-every state-changing request must echo in ``X-CSRF-Token``; failed logins are rate-limited per
-user name and per client; a patient sees only their own record and sessions and can start
-nothing; every motor-control endpoint requires the physiotherapist role.  A session whose walk
-would leave the patient's range of motion is refused before anything moves.
+login gives a random session token in an HttpOnly, SameSite=Strict cookie (``Secure`` over
+HTTPS, or always if asked) and a CSRF token that every state-changing request must echo in
+``X-CSRF-Token``; failed logins are throttled per client address and per account
+(:mod:`imrac.web._auth`); every response carries a content security policy and the other
+security headers; a patient sees only their own record and sessions and can start nothing;
+every motor-control endpoint requires the physiotherapist role.  A session whose walk would
+leave the patient's range of motion is refused before anything moves.
 """
 
 import contextlib
@@ -20,33 +22,24 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-from argon2 import PasswordHasher
-from argon2.exceptions import VerificationError
 from fastapi import Cookie, Depends, FastAPI, Header, HTTPException, Query, Request, Response
 from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
-from sqlalchemy import Engine, delete, func, select
+from sqlalchemy import Engine, delete, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from ..store import engine_for, export_session, list_sessions, load_session
+from ._auth import LoginThrottle, SecurityHeaders, address_key, hash_password
 from ._live import LiveSession
-from ._models import Design, LoginAttempt, Patient, User, WebSession
+from ._models import Design, Patient, User, WebSession
 
 __all__ = ["create_app", "hash_password"]
 
 ROLES = ("physiotherapist", "patient")
 SESSION_TTL_S = 8 * 3600
-MAX_FAILURES = 5
-FAILURE_WINDOW_S = 300.0
 COOKIE = "imrac_session"
-_hasher = PasswordHasher()
-
-
-def hash_password(password: str) -> str:
-    """argon2id hash of ``password``."""
-    return _hasher.hash(password)
 
 
 class _Body(BaseModel):
@@ -152,8 +145,21 @@ class SessionIn(_Body):
     design_id: int | None = Field(default=None, ge=1, le=2**31)
 
 
-def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
-    """The ASGI application over the store ``db`` (SQLite path or database URL)."""
+def create_app(
+    db: str = "imrac.db", *, rate_hz: float = 1000.0, secure_cookies: bool = False
+) -> FastAPI:
+    """The ASGI application over the store ``db`` (SQLite path or database URL).
+
+    Parameters
+    ----------
+    db
+        SQLite path or database URL.
+    rate_hz
+        Control rate of the sessions started here.
+    secure_cookies
+        Mark the session cookie ``Secure`` on every login, not only on those that arrive over
+        HTTPS (behind a proxy that terminates TLS but is not trusted with forwarded headers).
+    """
     engine: Engine = engine_for(db)
     make_session = sessionmaker(engine, expire_on_commit=False)
 
@@ -165,6 +171,9 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
 
     app = FastAPI(title="imrac", version="0.1.0", lifespan=lifespan,
                   description="Clinician and patient interface of imrac")  # fmt: skip
+    app.add_middleware(SecurityHeaders)
+    throttle = LoginThrottle()
+    app.state.login_throttle = throttle  # the tests move its clock
 
     @app.exception_handler(RequestValidationError)
     async def invalid_request(_request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -237,44 +246,45 @@ def create_app(db: str = "imrac.db", *, rate_hz: float = 1000.0) -> FastAPI:
     # ------------------------------------------------------------------- auth
 
     @app.post("/api/login")
-    def login(body: LoginIn, request: Request, response: Response, s: DB) -> dict[str, Any]:
-        client = request.client.host if request.client else "?"
-        keys = [f"user:{body.username}", f"ip:{client}"]
-        since = time.time() - FAILURE_WINDOW_S
-        for key in keys:
-            n = s.scalar(select(func.count()).select_from(LoginAttempt)
-                         .where(LoginAttempt.key == key, LoginAttempt.at > since))  # fmt: skip
-            if n is not None and n >= MAX_FAILURES:
-                raise HTTPException(429, "too many failed logins: wait five minutes")
+    def login(body: LoginIn, request: Request, response: Response, s: DB) -> Any:
+        # The client address is the connection's, or what a proxy trusted by `imrac serve
+        # --trusted-proxy` forwarded (uvicorn rewrites it; nothing here reads the headers).
+        addr = address_key(request.client.host if request.client else "?")
+        throttle.purge(s)
         user = s.scalar(select(User).where(User.username == body.username))
-        ok = False
-        if user is not None:
-            try:
-                ok = _hasher.verify(user.password_hash, body.password)
-            except VerificationError:
-                ok = False
-        if not ok or user is None:
-            for key in keys:
-                s.add(LoginAttempt(key=key, at=time.time()))
+        wait = throttle.retry_after(s, addr, user)
+        if wait:
+            s.commit()
+            return JSONResponse(
+                status_code=429, headers={"Retry-After": str(wait)},
+                content={"detail": f"too many failed logins: try again in {wait} s"},
+            )  # fmt: skip
+        if not throttle.verify(user, body.password) or user is None:
+            throttle.failed(s, addr, user)
             s.commit()
             raise HTTPException(401, "wrong user name or password")
-        s.execute(delete(LoginAttempt).where(LoginAttempt.key == keys[0]))
+        throttle.succeeded(s, addr, user)
         ws = WebSession(
             token=secrets.token_urlsafe(32), user_id=user.id, csrf=secrets.token_urlsafe(32),
             expires_at=time.time() + SESSION_TTL_S,
         )  # fmt: skip
         s.add(ws)
         s.commit()
-        response.set_cookie(COOKIE, ws.token, httponly=True, samesite="strict",
+        # Secure over HTTPS: the scheme is the connection's, or a trusted proxy's
+        # X-Forwarded-Proto (uvicorn's proxy headers, only with --trusted-proxy).
+        secure = secure_cookies or request.url.scheme == "https"
+        response.set_cookie(COOKIE, ws.token, httponly=True, samesite="strict", secure=secure,
                             max_age=SESSION_TTL_S, path="/")  # fmt: skip
         return {"username": user.username, "role": user.role, "patient_id": user.patient_id,
                 "csrf": ws.csrf}  # fmt: skip
 
     @app.post("/api/logout")
-    def logout(user: Mutating, auth: Auth, response: Response, s: DB) -> dict[str, str]:
+    def logout(user: Mutating, auth: Auth, request: Request, response: Response, s: DB
+               ) -> dict[str, str]:  # fmt: skip
         s.execute(delete(WebSession).where(WebSession.token == auth[1].token))
         s.commit()
-        response.delete_cookie(COOKIE, path="/")
+        response.delete_cookie(COOKIE, path="/", httponly=True, samesite="strict",
+                               secure=secure_cookies or request.url.scheme == "https")  # fmt: skip
         return {"status": "logged out"}
 
     @app.get("/api/me")

@@ -1,0 +1,308 @@
+"""Logins and accounts (issue #16, items 7 and 8): failed logins throttled per address and per
+account, forwarded headers only from a trusted proxy, one argon2 verification for unknown user
+names too, the security headers, the ``Secure`` cookie, and ``imrac user
+list|remove|passwd|link``."""
+
+from __future__ import annotations
+
+import re
+import sqlite3
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy.orm import Session
+
+from imrac.store import engine_for
+from imrac.web import _auth, create_app, hash_password
+from imrac.web._models import Patient, User
+
+PATIENT = {"name": "Ada", "body_mass_kg": 62.0, "thigh_length_m": 0.44, "shank_length_m": 0.42}
+PHYSIO = {"username": "physio", "password": "physio-secret"}
+WRONG = {"username": "physio", "password": "not-the-password"}
+
+
+@pytest.fixture
+def db(tmp_path: Path) -> str:
+    path = str(tmp_path / "auth.db")
+    engine = engine_for(path)
+    with Session(engine) as s:
+        s.add(Patient(**PATIENT))
+        s.add(Patient(**{**PATIENT, "name": "Bob"}))
+        s.flush()
+        s.add(User(username="physio", password_hash=hash_password("physio-secret"),
+                   role="physiotherapist"))  # fmt: skip
+        s.add(User(username="ada", password_hash=hash_password("ada-secret-1"), role="patient",
+                   patient_id=1))  # fmt: skip
+        s.commit()
+    engine.dispose()
+    return path
+
+
+class Clock:
+    """A wall clock the test moves (the throttle's windows are minutes to an hour)."""
+
+    def __init__(self) -> None:
+        self.t = 1_800_000_000.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+@pytest.fixture
+def served(db: str) -> tuple[Any, Clock]:
+    # No `with`: the lifespan (and its standby session process) is not needed for logins.
+    app = create_app(db)
+    clock = Clock()
+    app.state.login_throttle.clock = clock
+    return app, clock
+
+
+def browser(app: Any, addr: str, **kw: Any) -> TestClient:
+    """A client connecting from ``addr``."""
+    return TestClient(app, client=(addr, 40000), **kw)
+
+
+def post_login(c: TestClient, body: dict[str, str]) -> Any:
+    return c.post("/api/login", json=body)
+
+
+def rows(db: str) -> list[tuple[str, float]]:
+    con = sqlite3.connect(db)
+    try:
+        return list(con.execute("SELECT key, at FROM login_attempts ORDER BY id"))
+    finally:
+        con.close()
+
+
+# ------------------------------------------------------------------------- throttling
+
+
+def test_an_address_that_keeps_failing_backs_off_doubling(served: tuple[Any, Clock]) -> None:
+    app, clock = served
+    a = browser(app, "198.51.100.1")
+    for _ in range(5):
+        assert post_login(a, WRONG).status_code == 401
+    r = post_login(a, PHYSIO)  # the right password too: this address is throttled
+    assert r.status_code == 429 and r.headers["Retry-After"] == "60"
+    clock.t += 59
+    assert post_login(a, PHYSIO).headers["Retry-After"] == "1"
+    clock.t += 1
+    assert post_login(a, WRONG).status_code == 401  # one more try, then twice the wait
+    assert post_login(a, WRONG).headers["Retry-After"] == "120"
+    clock.t += 120
+    assert post_login(a, WRONG).status_code == 401
+    assert post_login(a, PHYSIO).headers["Retry-After"] == "240"
+    clock.t += 240
+    assert post_login(a, PHYSIO).status_code == 200
+
+
+def test_one_address_cannot_lock_out_another_addresss_correct_login(
+    served: tuple[Any, Clock], db: str
+) -> None:
+    app, clock = served
+    attacker = browser(app, "198.51.100.1")
+    # As fast as the address's back-off lets them through (half an hour), until the window
+    # holds as many failures against the account as the account has free ones: counted in
+    # full, they would now slow down the victim, who tries right after the last one.
+    for _ in range(40):
+        if sum(k.startswith("acct:") for k, _ in rows(db)) >= _auth.ACCOUNT_FREE:
+            break
+        r = post_login(attacker, WRONG)
+        if r.status_code == 429:
+            clock.t += int(r.headers["Retry-After"])
+    else:
+        raise AssertionError("the attacker never got that many tries in")
+    victim = browser(app, "203.0.113.9")
+    assert post_login(victim, PHYSIO).status_code == 200
+    # The attacker's own address stays throttled, whatever X-Forwarded-For it sends (the app
+    # reads the connection's address; forwarded headers are uvicorn's, and off by default).
+    assert post_login(attacker, PHYSIO).status_code == 429
+    r = attacker.post("/api/login", json=PHYSIO, headers={"X-Forwarded-For": "192.0.2.77"})
+    assert r.status_code == 429
+
+
+def test_many_addresses_give_the_account_a_short_back_off(served: tuple[Any, Clock]) -> None:
+    app, clock = served
+    # Three tries from each of twelve addresses, waiting whenever told to.
+    for i in range(12):
+        a = browser(app, f"198.51.100.{10 + i}")
+        for _ in range(3):
+            r = post_login(a, WRONG)
+            if i < 3:  # 9 counted: below the account's 10 free
+                assert r.status_code == 401
+            elif r.status_code == 429:
+                assert 0 < int(r.headers["Retry-After"]) <= _auth.ACCOUNT_MAX_S
+                clock.t += int(r.headers["Retry-After"])
+    fresh = browser(app, "203.0.113.9")
+    r = post_login(fresh, PHYSIO)
+    # Doubling from 1 s, it would be hours by now: capped.
+    assert r.status_code == 429 and r.headers["Retry-After"] == str(int(_auth.ACCOUNT_MAX_S))
+    # Another account is not slowed down, from that address either.
+    assert post_login(fresh, {"username": "ada", "password": "ada-secret-1"}).status_code == 200
+    clock.t += int(r.headers["Retry-After"])
+    assert post_login(fresh, PHYSIO).status_code == 200
+
+
+def test_one_address_counts_little_towards_an_account(served: tuple[Any, Clock]) -> None:
+    app, _ = served
+    # Three addresses, each at its own limit of 5 failures, count 3 each towards the account:
+    for i in range(3):
+        a = browser(app, f"198.51.100.{10 + i}")
+        for _ in range(5):
+            assert post_login(a, WRONG).status_code == 401
+    # 9 of its 10 free, so no back-off for the account from a fourth address.
+    assert post_login(browser(app, "203.0.113.9"), PHYSIO).status_code == 200
+
+
+def test_unknown_user_names_count_against_the_address_only(
+    served: tuple[Any, Clock], db: str
+) -> None:
+    app, _ = served
+    a = browser(app, "198.51.100.1")
+    for i in range(5):
+        r = post_login(a, {"username": f"typed-password-{i}", "password": "x"})
+        assert r.status_code == 401 and r.json()["detail"] == "wrong user name or password"
+    assert post_login(a, PHYSIO).status_code == 429
+    assert post_login(browser(app, "203.0.113.9"), PHYSIO).status_code == 200
+    keys = [k for k, _ in rows(db)]
+    assert keys == ["ip:198.51.100.1"] * 5  # no row for the names, none of them stored
+
+
+def test_ipv6_addresses_are_throttled_by_their_64(served: tuple[Any, Clock]) -> None:
+    app, _ = served
+    for i in range(5):  # a new address of the same /64 each time
+        assert post_login(browser(app, f"2001:db8:1:2::{i + 1:x}"), WRONG).status_code == 401
+    assert post_login(browser(app, "2001:db8:1:2:ffff::1"), PHYSIO).status_code == 429
+    assert post_login(browser(app, "2001:db8:1:3::1"), PHYSIO).status_code == 200
+
+
+def test_old_attempts_are_purged(served: tuple[Any, Clock], db: str) -> None:
+    app, clock = served
+    a = browser(app, "198.51.100.1")
+    # An address hammering for five hours: the table holds at most the last hour's failures.
+    start = clock.t
+    most = 0
+    while clock.t < start + 5 * 3600:
+        r = post_login(a, WRONG)
+        if r.status_code == 429:
+            clock.t += int(r.headers["Retry-After"])
+        most = max(most, len(rows(db)))
+        clock.t += 1
+    assert 0 < most <= 2 * (_auth.ADDR_FREE + 8)  # two rows a failure, ~13 in an hour
+    clock.t += _auth.WINDOW_S + 1
+    assert post_login(browser(app, "203.0.113.9"), PHYSIO).status_code == 200
+    assert rows(db) == []
+
+
+def test_a_successful_login_keeps_the_addresss_count(served: tuple[Any, Clock]) -> None:
+    app, _ = served
+    a = browser(app, "198.51.100.1")
+    # Logging in to one's own account between guesses does not reset the address's count.
+    for _ in range(4):
+        assert post_login(a, {"username": "ada", "password": "wrong-guess"}).status_code == 401
+    assert post_login(a, PHYSIO).status_code == 200
+    assert post_login(a, {"username": "ada", "password": "wrong-guess"}).status_code == 401
+    assert post_login(a, {"username": "ada", "password": "ada-secret-1"}).status_code == 429
+
+
+class SpyHasher:
+    """The real hasher, counting verifications."""
+
+    def __init__(self) -> None:
+        self.real = _auth.PasswordHasher()
+        self.verified: list[str] = []
+
+    def verify(self, stored: str, password: str) -> bool:
+        self.verified.append(stored)
+        return bool(self.real.verify(stored, password))
+
+    def hash(self, password: str) -> str:
+        return str(self.real.hash(password))
+
+
+def test_unknown_users_cost_one_argon2_verification_too(
+    served: tuple[Any, Clock], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    app, _ = served
+    spy = SpyHasher()
+    monkeypatch.setattr(_auth, "_hasher", spy)
+    times: dict[str, list[float]] = {"physio": [], "nobody": []}
+    for i in range(3):
+        for name in times:
+            c = browser(app, f"198.51.100.{i}{len(name)}")  # fresh: no back-off in the way
+            n = len(spy.verified)
+            t0 = time.perf_counter()
+            r = post_login(c, {"username": name, "password": "not-the-password"})
+            times[name].append(time.perf_counter() - t0)
+            assert r.status_code == 401
+            assert len(spy.verified) == n + 1, name
+            assert spy.verified[-1].startswith("$argon2id$v=19$m=65536,t=3,p=4$")
+    # Loosely (a loaded 2-core machine): without the dummy verification an unknown name
+    # answers ~20x faster.
+    known, unknown = sorted(times["physio"])[1], sorted(times["nobody"])[1]
+    assert 1 / 3 < unknown / known < 3, times
+
+
+# ---------------------------------------------------------------- headers and cookies
+
+CSP = (
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+    "connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; form-action 'self'; "
+    "object-src 'none'"
+)
+
+
+def test_security_headers_on_every_response(served: tuple[Any, Clock]) -> None:
+    app, _ = served
+    c = browser(app, "198.51.100.1")
+    tok = c.post("/api/login", json=PHYSIO).json()["csrf"]
+    answers = {
+        "page": c.get("/"), "script": c.get("/static/app.js"), "missing": c.get("/static/x"),
+        "me": c.get("/api/me"), "patients": c.get("/api/patients"),
+        "refused": c.post("/api/patients", json=PATIENT),
+        "invalid": c.post("/api/patients", json={}, headers={"X-CSRF-Token": tok}),
+        "export": c.get("/api/sessions/1/export.csv"),
+    }  # fmt: skip
+    for what, r in answers.items():
+        assert r.headers["content-security-policy"] == CSP, what
+        assert r.headers["x-frame-options"] == "DENY", what
+        assert r.headers["x-content-type-options"] == "nosniff", what
+        assert r.headers["referrer-policy"] == "no-referrer", what
+        api = what not in ("page", "script", "missing")
+        assert (r.headers.get("cache-control") == "no-store") == api, what
+    assert answers["refused"].status_code == 403 and answers["invalid"].status_code == 422
+
+
+def test_the_page_has_no_inline_script_or_style() -> None:
+    # The policy forbids them: the page would break silently in a browser.
+    html = (resources.files("imrac.web") / "static" / "index.html").read_text()
+    assert not re.search(r"<script(?![^>]*\bsrc=)[^>]*>", html)
+    assert "<style" not in html and " style=" not in html
+    assert not re.search(r"\son[a-z]+\s*=", html)  # onclick= and the like
+
+
+def cookie(r: Any) -> list[str]:
+    return [p.strip().lower() for p in r.headers["set-cookie"].split(";")]
+
+
+def test_cookie_secure_over_https_only(db: str) -> None:
+    app = create_app(db)
+    r = TestClient(app, base_url="https://testserver").post("/api/login", json=PHYSIO)
+    assert r.status_code == 200 and "secure" in cookie(r)
+    r = TestClient(app).post("/api/login", json=PHYSIO)
+    assert r.status_code == 200 and "secure" not in cookie(r)
+    assert {"httponly", "samesite=strict", "path=/"} <= set(cookie(r))
+
+
+def test_cookie_secure_always_when_asked(db: str) -> None:
+    c = TestClient(create_app(db, secure_cookies=True))
+    r = c.post("/api/login", json=PHYSIO)
+    assert r.status_code == 200 and "secure" in cookie(r)
+    # The logout's clearing cookie carries the same flags (a browser matches them).
+    c.cookies.set("imrac_session", r.cookies["imrac_session"])  # the jar keeps it for https
+    out = c.post("/api/logout", headers={"X-CSRF-Token": r.json()["csrf"]})
+    assert out.status_code == 200 and "secure" in cookie(out)
