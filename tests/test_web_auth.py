@@ -5,9 +5,18 @@ list|remove|passwd|link``."""
 
 from __future__ import annotations
 
+import contextlib
+import http.client
+import io
+import json
+import os
 import re
+import socket
 import sqlite3
+import subprocess
+import sys
 import time
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -16,6 +25,7 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy.orm import Session
 
+from imrac.cli import main
 from imrac.store import engine_for
 from imrac.web import _auth, create_app, hash_password
 from imrac.web._models import Patient, User
@@ -23,6 +33,7 @@ from imrac.web._models import Patient, User
 PATIENT = {"name": "Ada", "body_mass_kg": 62.0, "thigh_length_m": 0.44, "shank_length_m": 0.42}
 PHYSIO = {"username": "physio", "password": "physio-secret"}
 WRONG = {"username": "physio", "password": "not-the-password"}
+ADA = {"username": "ada", "password": "ada-secret-1"}
 
 
 @pytest.fixture
@@ -142,7 +153,7 @@ def test_many_addresses_give_the_account_a_short_back_off(served: tuple[Any, Clo
     # Doubling from 1 s, it would be hours by now: capped.
     assert r.status_code == 429 and r.headers["Retry-After"] == str(int(_auth.ACCOUNT_MAX_S))
     # Another account is not slowed down, from that address either.
-    assert post_login(fresh, {"username": "ada", "password": "ada-secret-1"}).status_code == 200
+    assert post_login(fresh, ADA).status_code == 200
     clock.t += int(r.headers["Retry-After"])
     assert post_login(fresh, PHYSIO).status_code == 200
 
@@ -206,7 +217,7 @@ def test_a_successful_login_keeps_the_addresss_count(served: tuple[Any, Clock]) 
         assert post_login(a, {"username": "ada", "password": "wrong-guess"}).status_code == 401
     assert post_login(a, PHYSIO).status_code == 200
     assert post_login(a, {"username": "ada", "password": "wrong-guess"}).status_code == 401
-    assert post_login(a, {"username": "ada", "password": "ada-secret-1"}).status_code == 429
+    assert post_login(a, ADA).status_code == 429
 
 
 class SpyHasher:
@@ -306,3 +317,228 @@ def test_cookie_secure_always_when_asked(db: str) -> None:
     c.cookies.set("imrac_session", r.cookies["imrac_session"])  # the jar keeps it for https
     out = c.post("/api/logout", headers={"X-CSRF-Token": r.json()["csrf"]})
     assert out.status_code == 200 and "secure" in cookie(out)
+
+
+# ------------------------------------------------------------ forwarded headers, served
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def serving(db: str, *flags: str) -> Iterator[int]:
+    """``imrac serve`` in a process of its own (uvicorn's proxy-header handling is in the
+    server, not in the application a TestClient calls)."""
+    port = _free_port()
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    p = subprocess.Popen(
+        [sys.executable, "-m", "imrac", "serve", "--port", str(port), "--db", db, *flags],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                break
+            except OSError:
+                if p.poll() is not None:
+                    err = p.stderr.read() if p.stderr else ""
+                    raise AssertionError(f"imrac serve exited: {err}") from None
+                assert time.monotonic() < deadline, "imrac serve did not start"
+                time.sleep(0.1)
+        yield port
+    finally:
+        p.terminate()
+        p.wait(timeout=20)
+        if p.stderr is not None:
+            p.stderr.close()
+
+
+def http_login(port: int, body: dict[str, str], headers: dict[str, str]) -> tuple[int, str]:
+    """Status and Set-Cookie of a login over a real connection from 127.0.0.1."""
+    con = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+    try:
+        con.request("POST", "/api/login", json.dumps(body),
+                    {"Content-Type": "application/json", **headers})  # fmt: skip
+        r = con.getresponse()
+        r.read()
+        return r.status, (r.getheader("set-cookie") or "").lower()
+    finally:
+        con.close()
+
+
+def _flags(set_cookie: str) -> list[str]:
+    return [p.strip() for p in set_cookie.split(";")]
+
+
+def test_forwarded_headers_only_from_a_trusted_proxy(db: str) -> None:
+    https = {"X-Forwarded-Proto": "https"}
+    with serving(db) as port:
+        # uvicorn's default believes forwarded headers from loopback; `imrac serve` does not:
+        # an X-Forwarded-Proto from 127.0.0.1 gives no Secure cookie over plain HTTP...
+        status, set_cookie = http_login(port, PHYSIO, https)
+        assert status == 200 and "secure" not in _flags(set_cookie)
+        # ...and a rotated X-Forwarded-For does not make new clients: the sixth try is
+        # throttled, the address is the connection's.
+        for i in range(5):
+            status, _ = http_login(port, WRONG, {"X-Forwarded-For": f"192.0.2.{i + 1}"})
+            assert status == 401
+        status, _ = http_login(port, PHYSIO, {"X-Forwarded-For": "192.0.2.99"})
+        assert status == 429
+    with serving(db, "--trusted-proxy", "127.0.0.1") as port:
+        # From a trusted proxy each forwarded address is a client of its own (127.0.0.1's
+        # failures above are still in the table, and do not count against them)...
+        for i in range(6):
+            status, _ = http_login(port, WRONG, {"X-Forwarded-For": f"192.0.2.{i + 1}"})
+            assert status == 401, i
+        # ...and its X-Forwarded-Proto makes the request HTTPS: the cookie is Secure.
+        status, set_cookie = http_login(port, PHYSIO, {"X-Forwarded-For": "192.0.2.100", **https})
+        assert status == 200 and "secure" in _flags(set_cookie)
+
+
+def test_serve_secure_cookies_flag(db: str) -> None:
+    with serving(db, "--secure-cookies") as port:
+        status, set_cookie = http_login(port, PHYSIO, {})
+        assert status == 200 and "secure" in _flags(set_cookie)
+
+
+# ----------------------------------------------------------------------- imrac user
+
+
+def cli(argv: list[str], monkeypatch: pytest.MonkeyPatch, stdin: str = "") -> int:
+    monkeypatch.setattr("sys.stdin", io.StringIO(stdin))
+    return main(argv)
+
+
+def error_line(capsys: pytest.CaptureFixture[str]) -> str:
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert out == "" and len(lines) == 1 and lines[0].startswith("imrac: error: "), err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_user_list(db: str, capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
+    assert cli(["user", "list", "--db", db], monkeypatch) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split() == ["user", "role", "patient"]
+    assert [ln.split() for ln in out[1:]] == [["ada", "patient", "1"],
+                                              ["physio", "physiotherapist"]]  # fmt: skip
+    assert cli(["user", "list", "--db", db, "--json"], monkeypatch) == 0
+    text = capsys.readouterr().out
+    assert json.loads(text) == [
+        {"username": "ada", "role": "patient", "patient_id": 1},
+        {"username": "physio", "role": "physiotherapist", "patient_id": None},
+    ]
+    assert "argon2" not in text
+
+
+def test_user_passwd_ends_the_old_sessions(
+    served: tuple[Any, Clock], db: str, capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    app, _ = served
+    old = browser(app, "198.51.100.1")
+    assert post_login(old, PHYSIO).status_code == 200
+    assert old.get("/api/me").status_code == 200
+    argv = ["user", "passwd", "physio", "--db", db]
+    assert cli(argv, monkeypatch, "a-new-password-1\n") == 0
+    assert capsys.readouterr().out.strip() == (
+        "changed the password of 'physio' (1 web session(s) ended)"
+    )
+    assert old.get("/api/me").status_code == 401
+    c = browser(app, "198.51.100.2")
+    assert post_login(c, PHYSIO).status_code == 401
+    new = {"username": "physio", "password": "a-new-password-1"}
+    assert post_login(c, new).status_code == 200
+    # The same rules as `user add`; nothing changes on a refusal.
+    assert cli(argv, monkeypatch, "short\n") == 2
+    assert "at least 10 characters" in error_line(capsys)
+    assert post_login(browser(app, "198.51.100.3"), new).status_code == 200
+
+
+def test_user_remove_ends_the_sessions_and_keeps_a_physiotherapist(
+    served: tuple[Any, Clock], db: str, capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    app, _ = served
+    ada = browser(app, "198.51.100.1")
+    assert post_login(ada, ADA).status_code == 200
+    assert post_login(ada, {"username": "ada", "password": "a-wrong-one"}).status_code == 401
+    assert cli(["user", "remove", "ada", "--db", db], monkeypatch) == 0
+    assert "removed patient 'ada' (1 web session(s) ended)" in capsys.readouterr().out
+    assert ada.get("/api/me").status_code == 401
+    assert post_login(browser(app, "198.51.100.2"), ADA).status_code == 401
+    con = sqlite3.connect(db)
+    left = con.execute("SELECT COUNT(*) FROM users WHERE username = 'ada'").fetchone()[0]
+    con.close()
+    assert left == 0 and not [k for k, _ in rows(db) if k.startswith("acct:2@")]
+    # The last physiotherapist stays (nobody could add patients or start anything).
+    assert cli(["user", "remove", "physio", "--db", db], monkeypatch) == 2
+    assert "last physiotherapist" in error_line(capsys)
+    assert post_login(browser(app, "198.51.100.3"), PHYSIO).status_code == 200
+    add = ["user", "add", "maria", "--role", "physiotherapist", "--db", db]
+    assert cli(add, monkeypatch, "marias-password\n") == 0
+    assert cli(["user", "remove", "physio", "--db", db], monkeypatch) == 0
+
+
+def test_user_link_moves_a_patient_account(
+    served: tuple[Any, Clock], db: str, capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    app, _ = served
+    before = browser(app, "198.51.100.1")
+    assert post_login(before, ADA).status_code == 200
+    assert before.get("/api/patients/2").status_code == 403
+    assert cli(["user", "link", "ada", "--patient-id", "2", "--db", db], monkeypatch) == 0
+    assert capsys.readouterr().out.strip() == ("linked 'ada' to patient 2 (1 web session(s) ended)")
+    assert before.get("/api/me").status_code == 401
+    after = browser(app, "198.51.100.2")
+    assert post_login(after, ADA).json()["patient_id"] == 2
+    assert after.get("/api/patients/2").status_code == 200
+    assert after.get("/api/patients/1").status_code == 403
+
+
+BAD = [
+    (["user", "list", "--db", "{missing}"], "", "is no database"),
+    (["user", "list", "--db", "{text}"], "", "is not an SQLite database"),
+    (["user", "remove", "nobody", "--db", "{db}"], "", "no user 'nobody'"),
+    (["user", "remove", "physio", "--db", "{missing}"], "", "is no database"),
+    (["user", "passwd", "nobody", "--db", "{db}"], "a-long-password\n", "no user 'nobody'"),
+    (["user", "passwd", "ada", "--db", "{db}"], "", "at least 10 characters"),
+    (["user", "passwd", "ada", "--db", "{db}"], "pass\tword-with-tab\n", "printable"),
+    (["user", "passwd", "ada", "--password", "x", "--db", "{db}"], "", "unrecognized arguments"),
+    (["user", "link", "ada", "--db", "{db}"], "", "--patient-id"),
+    (["user", "link", "ada", "--patient-id", "99", "--db", "{db}"], "", "no patient 99"),
+    (["user", "link", "ada", "--patient-id", "0", "--db", "{db}"], "", "--patient-id"),
+    (["user", "link", "physio", "--patient-id", "1", "--db", "{db}"], "", "only patient"),
+    (["user", "link", "nobody", "--patient-id", "1", "--db", "{db}"], "", "no user"),
+    (["serve", "--trusted-proxy", "*", "--db", "{db}"], "", "--trusted-proxy must be"),
+    (["serve", "--trusted-proxy", "proxy.local", "--db", "{db}"], "", "--trusted-proxy must"),
+]
+
+
+@pytest.mark.parametrize(("argv", "stdin", "says"), BAD, ids=[" ".join(a[:3]) + f"-{i}"
+                         for i, (a, _, _) in enumerate(BAD)])  # fmt: skip
+def test_bad_user_input_is_one_line_and_exit_2(
+    argv: list[str], stdin: str, says: str, db: str, tmp_path: Path,
+    capsys: pytest.CaptureFixture[str], monkeypatch: Any,
+) -> None:  # fmt: skip
+    text = tmp_path / "notes.txt"
+    text.write_text("not a database\n")
+    files = {"db": db, "missing": str(tmp_path / "missing.db"), "text": str(text)}
+    before = accounts(db)
+    assert cli([a.format(**files) for a in argv], monkeypatch, stdin) == 2
+    assert says in error_line(capsys)
+    assert not (tmp_path / "missing.db").exists()  # nothing created
+    assert accounts(db) == before  # nothing changed
+    assert text.read_text() == "not a database\n"
+
+
+def accounts(db: str) -> list[tuple[Any, ...]]:
+    con = sqlite3.connect(db)
+    try:
+        return list(con.execute("SELECT * FROM users ORDER BY id"))
+    finally:
+        con.close()

@@ -1,4 +1,5 @@
-"""``imrac serve`` and ``imrac user add`` (CLI adapters of :mod:`imrac.web`)."""
+"""``imrac serve`` and ``imrac user add|list|remove|passwd|link`` (CLI adapters of
+:mod:`imrac.web`)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,14 @@ import getpass
 import ipaddress
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
+
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
+
+    from .web._models import User
 
 from .cli_args import record_id
 
@@ -22,6 +28,9 @@ MAX_PASSWORD = 1024
 
 class WebUsageError(Exception):
     """Bad input for the web commands (one line, exit 2)."""
+
+
+T = TypeVar("T")
 
 
 def _db_arg(db: str) -> str:
@@ -92,17 +101,36 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         print(f"imrac serve: listening on {args.host}: reachable from the network", file=sys.stderr)
     if not 0 < args.port < 65536:
         raise WebUsageError(f"--port must be 1..65535, got {args.port}")
+    proxies = [_proxy_arg(p) for p in args.trusted_proxy]
     import uvicorn
 
     from .web import create_app
 
     try:
         with _created_on_error(db):
-            app = create_app(db)
+            app = create_app(db, secure_cookies=args.secure_cookies)
     except Exception as exc:  # an unreachable server, a locked or corrupt file
         raise _store_error(db, exc) from None
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    # uvicorn by default believes X-Forwarded-For and X-Forwarded-Proto from 127.0.0.1 (or
+    # $FORWARDED_ALLOW_IPS): any local process, or a client that reaches the server through a
+    # local tunnel, would pick its own address for the login throttle.  Forwarded headers
+    # count only from the proxies named here.
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning",
+                proxy_headers=bool(proxies), forwarded_allow_ips=proxies or None)  # fmt: skip
     return 0
+
+
+def _proxy_arg(text: str) -> str:
+    """``--trusted-proxy``: an IP address or network (never ``*``: every client a proxy)."""
+    try:
+        if "/" in text:
+            return str(ipaddress.ip_network(text))
+        return str(ipaddress.ip_address(text))
+    except ValueError:
+        shown = repr(text) if len(text) <= 60 else repr(text[:57] + "...")
+        raise WebUsageError(
+            f"--trusted-proxy must be an IP address or network (e.g. 10.0.0.0/8), got {shown}"
+        ) from None
 
 
 def _read_password(args: argparse.Namespace) -> str:
@@ -122,6 +150,16 @@ def _read_password(args: argparse.Namespace) -> str:
     return pw
 
 
+def _checked_password(args: argparse.Namespace) -> str:
+    """The new password (a prompt or stdin), within the rules of every account."""
+    pw = _read_password(args)
+    if len(pw) > MAX_PASSWORD or not pw.isprintable():
+        raise WebUsageError(
+            f"the password must be {MIN_PASSWORD}-{MAX_PASSWORD} printable characters"
+        )
+    return pw
+
+
 def _cmd_user_add(args: argparse.Namespace) -> int:
     from sqlalchemy import select
     from sqlalchemy.orm import Session
@@ -137,11 +175,7 @@ def _cmd_user_add(args: argparse.Namespace) -> int:
         raise WebUsageError("--patient-id is for patient accounts")
     if not args.name or len(args.name) > 100 or not args.name.isprintable():
         raise WebUsageError("the user name must be 1-100 printable characters")
-    pw = _read_password(args)
-    if len(pw) > MAX_PASSWORD or not pw.isprintable():
-        raise WebUsageError(
-            f"the password must be {MIN_PASSWORD}-{MAX_PASSWORD} printable characters"
-        )
+    pw = _checked_password(args)
     try:
         with _created_on_error(db):
             engine = engine_for(db)
@@ -164,12 +198,178 @@ def _cmd_user_add(args: argparse.Namespace) -> int:
     return 0
 
 
+def _shown(name: str) -> str:
+    return repr(name) if len(name) <= 60 else repr(name[:57] + "...")
+
+
+def _existing_db(db: str) -> str:
+    """``--db`` of a command that changes or reads accounts: the database must exist already
+    (only ``user add`` creates one; a typo must not leave an empty clinic behind)."""
+    db = _db_arg(db)
+    if "://" in db and not db.startswith("sqlite:///"):
+        return db
+    path = Path(db[len("sqlite:///") :] if db.startswith("sqlite:///") else db)
+    if not path.is_file() or path.stat().st_size == 0:
+        raise WebUsageError(f"--db {_shown(str(path))} is no database (`imrac user add` makes one)")
+    return db
+
+
+def _with_store(db: str, fn: Callable[[Session], T]) -> T:
+    """``fn`` on a session of the store ``db``; a store's failure becomes one line."""
+    from sqlalchemy.orm import Session
+
+    from .store import engine_for
+    from .web import _models  # noqa: F401  (the account tables, for engine_for to create)
+
+    try:
+        engine = engine_for(db)
+        try:
+            with Session(engine) as s:
+                return fn(s)
+        finally:
+            engine.dispose()
+    except WebUsageError:
+        raise
+    except Exception as exc:  # StoreError, an unreachable server, a locked file
+        raise _store_error(db, exc) from None
+
+
+def _user(s: Session, name: str) -> User:
+    from sqlalchemy import select
+
+    from .web._models import User
+
+    user = s.scalar(select(User).where(User.username == name))
+    if user is None:
+        raise WebUsageError(f"no user {_shown(name)}")
+    return user
+
+
+def _end_web_sessions(s: Session, user: User) -> int:
+    """Log ``user`` out everywhere; how many logins that ended."""
+    from sqlalchemy import delete, func, select
+
+    from .web._models import WebSession
+
+    n = s.scalar(select(func.count()).select_from(WebSession)
+                 .where(WebSession.user_id == user.id))  # fmt: skip
+    s.execute(delete(WebSession).where(WebSession.user_id == user.id))
+    return int(n or 0)
+
+
+def _cmd_user_list(args: argparse.Namespace) -> int:
+    import json
+
+    from sqlalchemy import select
+
+    from .web._models import User
+
+    db = _existing_db(args.db)
+
+    def rows(s: Session) -> list[dict[str, Any]]:
+        # Never the hashes: a listing is for reading over a shoulder.
+        return [{"username": u.username, "role": u.role, "patient_id": u.patient_id}
+                for u in s.scalars(select(User).order_by(User.username))]  # fmt: skip
+
+    users = _with_store(db, rows)
+    if args.json:
+        print(json.dumps(users, indent=2))
+        return 0
+    width = max([4, *(len(u["username"]) for u in users)])
+    print(f"{'user':<{width}}  {'role':<15}  patient")
+    for u in users:
+        pid = "" if u["patient_id"] is None else str(u["patient_id"])
+        print(f"{u['username']:<{width}}  {u['role']:<15}  {pid}".rstrip())
+    return 0
+
+
+def _cmd_user_remove(args: argparse.Namespace) -> int:
+    from sqlalchemy import delete, func, select
+
+    from .web._models import LoginAttempt, User
+
+    db = _existing_db(args.db)
+
+    def remove(s: Session) -> str:
+        user = _user(s, args.name)
+        if user.role == "physiotherapist":
+            physios = s.scalar(select(func.count()).select_from(User)
+                               .where(User.role == "physiotherapist"))  # fmt: skip
+            if physios == 1:
+                raise WebUsageError(
+                    f"{_shown(args.name)} is the last physiotherapist: add another one first"
+                )
+        ended = _end_web_sessions(s, user)
+        # Its failed logins too: a later account may get the same id (SQLite reuses the
+        # highest), and must not inherit a back-off.
+        mine = LoginAttempt.key.startswith(f"acct:{user.id}@", autoescape=True)
+        s.execute(delete(LoginAttempt).where(mine))
+        role = user.role
+        s.delete(user)
+        s.commit()
+        return f"removed {role} {args.name!r} ({ended} web session(s) ended)"
+
+    print(_with_store(db, remove))
+    return 0
+
+
+def _cmd_user_passwd(args: argparse.Namespace) -> int:
+    from .web import hash_password
+
+    db = _existing_db(args.db)
+    _with_store(db, lambda s: _user(s, args.name))  # before asking for a password
+    pw = _checked_password(args)
+    hashed = hash_password(pw)
+
+    def change(s: Session) -> int:
+        user = _user(s, args.name)
+        user.password_hash = hashed
+        # Whoever is logged in with the old password is logged out: a changed password is
+        # often a leaked one.
+        ended = _end_web_sessions(s, user)
+        s.commit()
+        return ended
+
+    ended = _with_store(db, change)
+    print(f"changed the password of {args.name!r} ({ended} web session(s) ended)")
+    return 0
+
+
+def _cmd_user_link(args: argparse.Namespace) -> int:
+    from .web._models import Patient
+
+    db = _existing_db(args.db)
+
+    def link(s: Session) -> int:
+        user = _user(s, args.name)
+        if user.role != "patient":
+            raise WebUsageError(f"{_shown(args.name)} is a {user.role}: only patient accounts "
+                                "are linked")  # fmt: skip
+        if s.get(Patient, args.patient_id) is None:
+            raise WebUsageError(f"no patient {args.patient_id}")
+        user.patient_id = args.patient_id
+        # An open page shows the old record: its login ends, the next one sees the new record.
+        ended = _end_web_sessions(s, user)
+        s.commit()
+        return ended
+
+    ended = _with_store(db, link)
+    print(f"linked {args.name!r} to patient {args.patient_id} ({ended} web session(s) ended)")
+    return 0
+
+
 def add_web_parsers(sub: Any) -> None:
-    """Register ``serve`` and ``user``."""
+    """Register ``serve`` and ``user`` (``add``, ``list``, ``remove``, ``passwd``, ``link``)."""
     s = sub.add_parser("serve", help="the clinician and patient web interface")
     s.add_argument("--host", default="127.0.0.1", help="bind address (default loopback)")
     s.add_argument("--port", type=int, default=8000)
     s.add_argument("--db", default="sqlite:///imrac.db", help="sqlite:///PATH or postgresql://...")
+    s.add_argument("--trusted-proxy", action="append", default=[], metavar="IP",
+                   help="a reverse proxy (IP address or network) whose X-Forwarded-For and "
+                   "X-Forwarded-Proto are believed; repeatable; default none")  # fmt: skip
+    s.add_argument("--secure-cookies", action="store_true",
+                   help="mark the session cookie Secure on every login (behind a TLS proxy "
+                   "not trusted with forwarded headers); over HTTPS it always is")  # fmt: skip
     s.set_defaults(func=_cmd_serve)
 
     u = sub.add_parser("user", help="manage web accounts")
@@ -184,3 +384,30 @@ def add_web_parsers(sub: Any) -> None:
     a.add_argument("--db", default="sqlite:///imrac.db")
     a.add_argument("--password-stdin", action="store_true", help="read the password from stdin")
     a.set_defaults(func=_cmd_user_add)
+
+    ls = us.add_parser("list", help="the accounts: name, role, linked patient (never hashes)",
+                       allow_abbrev=False)  # fmt: skip
+    ls.add_argument("--db", default="sqlite:///imrac.db")
+    ls.add_argument("--json", action="store_true", help="as JSON")
+    ls.set_defaults(func=_cmd_user_list)
+
+    rm = us.add_parser("remove", help="remove an account and end its web sessions "
+                       "(never the last physiotherapist)", allow_abbrev=False)  # fmt: skip
+    rm.add_argument("name")
+    rm.add_argument("--db", default="sqlite:///imrac.db")
+    rm.set_defaults(func=_cmd_user_remove)
+
+    pw = us.add_parser("passwd", help="set an account's password (a prompt or stdin) and end "
+                       "its web sessions", allow_abbrev=False)  # fmt: skip
+    pw.add_argument("name")
+    pw.add_argument("--db", default="sqlite:///imrac.db")
+    pw.add_argument("--password-stdin", action="store_true", help="read the password from stdin")
+    pw.set_defaults(func=_cmd_user_passwd)
+
+    ln = us.add_parser("link", help="link a patient account to a patient record (any time; "
+                       "ends its web sessions)", allow_abbrev=False)  # fmt: skip
+    ln.add_argument("name")
+    ln.add_argument("--patient-id", required=True, type=record_id("--patient-id"),
+                    help="the patient record")  # fmt: skip
+    ln.add_argument("--db", default="sqlite:///imrac.db")
+    ln.set_defaults(func=_cmd_user_link)
