@@ -15,8 +15,10 @@ import socket
 import sqlite3
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -542,3 +544,36 @@ def accounts(db: str) -> list[tuple[Any, ...]]:
         return list(con.execute("SELECT * FROM users ORDER BY id"))
     finally:
         con.close()
+
+
+class SlowHasher(SpyHasher):
+    """Verifications that wait for each other (up to 2 s): tries made at once stay in flight
+    together, as on a loaded server."""
+
+    def __init__(self, together: int) -> None:
+        super().__init__()
+        self.together = together
+        self.cond = threading.Condition()
+
+    def verify(self, stored: str, password: str) -> bool:
+        with self.cond:
+            self.verified.append(stored)
+            self.cond.notify_all()
+            self.cond.wait_for(lambda: len(self.verified) >= self.together, timeout=2.0)
+        return bool(self.real.verify(stored, password))
+
+
+def test_a_burst_of_simultaneous_tries_gets_no_more_through(
+    served: tuple[Any, Clock], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    app, _ = served
+    n = 12
+    slow = SlowHasher(together=n)
+    monkeypatch.setattr(_auth, "_hasher", slow)
+    # All at once from one address: a check that counted only finished failures would let
+    # every one of them through to a verification.
+    with ThreadPoolExecutor(n) as pool:
+        codes = list(pool.map(lambda _: post_login(browser(app, "198.51.100.1"), WRONG).status_code,
+                              range(n)))  # fmt: skip
+    assert sorted(codes) == [401] * _auth.ADDR_FREE + [429] * (n - _auth.ADDR_FREE), codes
+    assert len(slow.verified) == _auth.ADDR_FREE

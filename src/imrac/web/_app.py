@@ -287,20 +287,16 @@ def create_app(
         # The client address is the connection's, or what a proxy trusted by `imrac serve
         # --trusted-proxy` forwarded (uvicorn rewrites it; nothing here reads the headers).
         addr = address_key(request.client.host if request.client else "?")
-        throttle.purge(s)
         user = s.scalar(select(User).where(User.username == body.username))
-        wait = throttle.retry_after(s, addr, user)
+        wait, pending = throttle.begin(s, addr, user)
         if wait:
-            s.commit()
             return JSONResponse(
                 status_code=429, headers={"Retry-After": str(wait)},
                 content={"detail": f"too many failed logins: try again in {wait} s"},
             )  # fmt: skip
         if not throttle.verify(user, body.password) or user is None:
-            throttle.failed(s, addr, user)
-            s.commit()
-            raise HTTPException(401, "wrong user name or password")
-        throttle.succeeded(s, addr, user)
+            raise HTTPException(401, "wrong user name or password")  # counted by begin
+        throttle.succeeded(s, addr, user, pending)
         ws = WebSession(
             token=secrets.token_urlsafe(32), user_id=user.id, csrf=secrets.token_urlsafe(32),
             expires_at=time.time() + SESSION_TTL_S,

@@ -21,6 +21,7 @@ from __future__ import annotations
 import ipaddress
 import math
 import secrets
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -132,10 +133,27 @@ class LoginThrottle:
     Rows are ``ip:ADDRESS`` (every failure) and ``acct:USER_ID@ADDRESS`` (a failure against an
     account); a user name that is no account is never stored (it may be a password typed in
     the wrong field).  ``clock`` is the wall clock (tests move it).
+
+    An attempt counts as a failure from the moment it is let through (:meth:`begin`) until its
+    password proved right (:meth:`succeeded`): otherwise a burst of simultaneous tries, all let
+    through before the first one's 0.2 s verification failed, would get past the limits.
     """
 
     clock: Callable[[], float] = time.time
     dummy_hash: str = field(default_factory=lambda: _hasher.hash(secrets.token_urlsafe(16)))
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def begin(self, s: Session, addr: str, user: User | None) -> tuple[int, list[LoginAttempt]]:
+        """Let one attempt of ``addr`` at ``user`` through, or not: ``(seconds to wait, [])``
+        if not, else ``(0, the rows counting it as a failure meanwhile)``, committed."""
+        # One check-and-count at a time in this server (its worker threads run logins in
+        # parallel); the verification that follows runs outside the lock.
+        with self._lock:
+            self.purge(s)
+            wait = self.retry_after(s, addr, user)
+            rows = [] if wait else self.failed(s, addr, user)
+            s.commit()
+        return wait, rows
 
     def purge(self, s: Session) -> None:
         """Forget failures older than the window (no limit looks further back)."""
@@ -175,16 +193,21 @@ class LoginThrottle:
             ok = False
         return ok and user is not None
 
-    def failed(self, s: Session, addr: str, user: User | None) -> None:
-        """Count a failure of ``addr`` (and against ``user``, an account)."""
+    def failed(self, s: Session, addr: str, user: User | None) -> list[LoginAttempt]:
+        """Count a failure of ``addr`` (and against ``user``, an account): the rows added."""
         at = self.clock()
-        s.add(LoginAttempt(key=addr, at=at))
+        rows = [LoginAttempt(key=addr, at=at)]
         if user is not None:
-            s.add(LoginAttempt(key=f"acct:{user.id}@{addr}", at=at))
+            rows.append(LoginAttempt(key=f"acct:{user.id}@{addr}", at=at))
+        s.add_all(rows)
+        return rows
 
-    def succeeded(self, s: Session, addr: str, user: User) -> None:
-        """Forget this address's failures against ``user``.  Never the address's own count:
-        an attacker who owns an account would reset it by logging in between guesses."""
+    def succeeded(self, s: Session, addr: str, user: User, pending: list[LoginAttempt]) -> None:
+        """The attempt ``pending`` (from :meth:`begin`) was right: it is no failure, and this
+        address's earlier failures against ``user`` are forgotten.  Never the address's own
+        count: an attacker who owns an account would reset it by logging in between guesses."""
+        for row in pending:
+            s.delete(row)
         s.execute(delete(LoginAttempt).where(LoginAttempt.key == f"acct:{user.id}@{addr}"))
 
 
