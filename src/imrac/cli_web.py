@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
     from .web._models import User
 
-from .cli_args import record_id
+from .cli_args import UsageError, record_id
 
 __all__ = ["WebUsageError", "add_web_parsers"]
 
@@ -26,8 +26,7 @@ MIN_PASSWORD = 10
 MAX_PASSWORD = 1024
 
 
-class WebUsageError(Exception):
-    """Bad input for the web commands (one line, exit 2)."""
+WebUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 T = TypeVar("T")
