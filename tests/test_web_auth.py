@@ -11,8 +11,10 @@ import io
 import json
 import os
 import re
+import shutil
 import socket
 import sqlite3
+import ssl
 import subprocess
 import sys
 import threading
@@ -31,6 +33,8 @@ from imrac.cli import main
 from imrac.store import engine_for
 from imrac.web import _auth, create_app, hash_password
 from imrac.web._models import Patient, User
+
+from .conftest import require
 
 PATIENT = {"name": "Ada", "body_mass_kg": 62.0, "thigh_length_m": 0.44, "shank_length_m": 0.42}
 PHYSIO = {"username": "physio", "password": "physio-secret"}
@@ -402,6 +406,29 @@ def test_forwarded_headers_only_from_a_trusted_proxy(db: str) -> None:
         assert status == 200 and "secure" in _flags(set_cookie)
 
 
+def test_served_over_tls_the_cookie_is_secure(db: str, tmp_path: Path) -> None:
+    openssl = shutil.which("openssl")
+    require(openssl is not None, "openssl", "it makes the test's self-signed certificate")
+    assert openssl is not None
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run([openssl, "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
+                    "-subj", "/CN=127.0.0.1", "-keyout", str(key), "-out", str(cert)],
+                   check=True, capture_output=True)  # fmt: skip
+    with serving(db, "--ssl-certfile", str(cert), "--ssl-keyfile", str(key)) as port:
+        ctx = ssl.create_default_context(cafile=str(cert))
+        ctx.check_hostname = False  # the certificate names 127.0.0.1 as its CN only
+        con = http.client.HTTPSConnection("127.0.0.1", port, timeout=30, context=ctx)
+        try:
+            con.request("POST", "/api/login", json.dumps(PHYSIO),
+                        {"Content-Type": "application/json"})  # fmt: skip
+            r = con.getresponse()
+            r.read()
+            assert r.status == 200
+            assert "secure" in _flags((r.getheader("set-cookie") or "").lower())
+        finally:
+            con.close()
+
+
 def test_serve_secure_cookies_flag(db: str) -> None:
     with serving(db, "--secure-cookies") as port:
         status, set_cookie = http_login(port, PHYSIO, {})
@@ -518,6 +545,17 @@ BAD = [
     (["user", "link", "nobody", "--patient-id", "1", "--db", "{db}"], "", "no user"),
     (["serve", "--trusted-proxy", "*", "--db", "{db}"], "", "--trusted-proxy must be"),
     (["serve", "--trusted-proxy", "proxy.local", "--db", "{db}"], "", "--trusted-proxy must"),
+    (["serve", "--ssl-certfile", "{text}", "--db", "{db}"], "", "go together"),
+    (
+        ["serve", "--ssl-certfile", "{missing}", "--ssl-keyfile", "{text}", "--db", "{db}"],
+        "",
+        "is not a file",
+    ),
+    (
+        ["serve", "--ssl-certfile", "{text}", "--ssl-keyfile", "{text}", "--db", "{db}"],
+        "",
+        "cannot load them",
+    ),
 ]
 
 

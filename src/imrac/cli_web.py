@@ -138,6 +138,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     if not 0 < args.port < 65536:
         raise WebUsageError(f"--port must be 1..65535, got {args.port}")
     proxies = [_proxy_arg(p) for p in args.trusted_proxy]
+    tls = _tls_args(args.ssl_certfile, args.ssl_keyfile)
     devices = _devices_arg(args.device)
     import uvicorn
 
@@ -145,7 +146,10 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     try:
         with _created_on_error(db):
-            app = create_app(db, devices=devices, secure_cookies=args.secure_cookies)
+            # Served over TLS every login is HTTPS: the cookie is Secure (uvicorn's scheme says
+            # so too; this does not depend on it).
+            app = create_app(db, devices=devices,
+                             secure_cookies=args.secure_cookies or tls is not None)  # fmt: skip
     except Exception as exc:  # an unreachable server, a locked or corrupt file
         raise _store_error(db, exc) from None
     # uvicorn by default believes X-Forwarded-For and X-Forwarded-Proto from 127.0.0.1 (or
@@ -155,8 +159,31 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     # (the page reconnects): shutting down never waits long for one.
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning",
                 proxy_headers=bool(proxies), forwarded_allow_ips=proxies or None,
-                timeout_graceful_shutdown=5)  # fmt: skip
+                timeout_graceful_shutdown=5, ssl_certfile=tls and tls[0],
+                ssl_keyfile=tls and tls[1])  # fmt: skip
     return 0
+
+
+def _tls_args(certfile: str | None, keyfile: str | None) -> tuple[str, str] | None:
+    """``--ssl-certfile`` and ``--ssl-keyfile``, together or not at all, loaded once here so a
+    wrong file is one line now rather than a traceback from uvicorn."""
+    if certfile is None and keyfile is None:
+        return None
+    if certfile is None or keyfile is None:
+        raise WebUsageError("--ssl-certfile and --ssl-keyfile go together")
+    import ssl
+
+    for flag, path in (("--ssl-certfile", certfile), ("--ssl-keyfile", keyfile)):
+        if not Path(path).is_file():
+            raise WebUsageError(f"{flag} {_shown(path)} is not a file")
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    try:
+        # An encrypted key is refused, never prompted for: the server runs unattended.
+        ctx.load_cert_chain(certfile, keyfile, password=lambda: b"")
+    except (ssl.SSLError, OSError) as exc:
+        why = str(getattr(exc, "reason", None) or exc.strerror or exc)[:120]
+        raise WebUsageError(f"--ssl-certfile/--ssl-keyfile: cannot load them ({why})") from None
+    return certfile, keyfile
 
 
 def _proxy_arg(text: str) -> str:
@@ -409,6 +436,11 @@ def add_web_parsers(sub: Any) -> None:
     s.add_argument("--secure-cookies", action="store_true",
                    help="mark the session cookie Secure on every login (behind a TLS proxy "
                    "not trusted with forwarded headers); over HTTPS it always is")  # fmt: skip
+    s.add_argument("--ssl-certfile", metavar="PEM",
+                   help="serve HTTPS with this certificate (chain), PEM; with --ssl-keyfile; the "
+                   "cookie is then Secure")  # fmt: skip
+    s.add_argument("--ssl-keyfile", metavar="PEM", help="the certificate's private key, PEM "
+                   "(not encrypted)")  # fmt: skip
     s.add_argument("--device", action="append", metavar="NAME=SPEC",
                    help="a device the page may choose, by NAME (repeatable; SPEC as for "
                         "imrac run --device; default: virtual=virtual)")  # fmt: skip
