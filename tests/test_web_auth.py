@@ -294,6 +294,19 @@ def test_security_headers_on_every_response(served: tuple[Any, Clock]) -> None:
     assert answers["refused"].status_code == 403 and answers["invalid"].status_code == 422
 
 
+def test_security_headers_on_a_server_error(db: str) -> None:
+    app = create_app(db)
+
+    @app.get("/api/boom")
+    def boom() -> None:
+        raise RuntimeError("a bug")
+
+    r = TestClient(app, raise_server_exceptions=False).get("/api/boom")
+    assert r.status_code == 500
+    assert r.headers["content-security-policy"] == CSP
+    assert r.headers["x-frame-options"] == "DENY" and r.headers["cache-control"] == "no-store"
+
+
 def test_the_page_has_no_inline_script_or_style() -> None:
     # The policy forbids them: the page would break silently in a browser.
     html = (resources.files("imrac.web") / "static" / "index.html").read_text()

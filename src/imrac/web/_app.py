@@ -209,7 +209,9 @@ def create_app(
 
     app = FastAPI(title="imrac", version="0.1.0", lifespan=lifespan,
                   description="Clinician and patient interface of imrac")  # fmt: skip
-    app.add_middleware(SecurityHeaders)
+    # Outermost, outside Starlette's own error middleware: a 500 carries the headers too.
+    build_stack = app.build_middleware_stack
+    app.build_middleware_stack = lambda: SecurityHeaders(build_stack())  # type: ignore[method-assign]
     throttle = LoginThrottle()
     app.state.login_throttle = throttle  # the tests move its clock
 
