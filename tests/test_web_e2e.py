@@ -466,12 +466,23 @@ def test_estop_while_starting(server: tuple[str, Path], both_cores_busy: None) -
         _no_sideways_scroll(page)
         _shot(page, "starting-2-estopped")
         session_id = int(page.evaluate("window.imracLive.session_id"))
+        # What the server found the session in when the e-stop reached it: with the standby's
+        # start-up now 0.1-0.5 s the press can land after the first period.
+        server_saw = page.evaluate("window.imracLive.estop && window.imracLive.estop.state")
         _no_page_errors(page)
     assert was in ("starting", "stopping", "ended"), was
     events, rows = _record(db, session_id)
-    assert all(v == 0.0 for r in rows for v in r[1:]), "a session e-stopped while starting moved"
     estop = [t for t, kind, cause in events if kind == "fault" and "emergency" in cause]
-    assert estop == [0.0], events
+    assert len(estop) == 1, events
+    if server_saw == "starting":
+        # Before its first period: nothing but zero was ever commanded, the e-stop at t = 0
+        # (tests/test_web_sessions.py catches this state every time, on a fresh server).
+        assert all(v == 0.0 for r in rows for v in r[1:]), "e-stopped while starting, it moved"
+        assert estop == [0.0], events
+    else:
+        assert server_saw == "running", server_saw
+        assert all(v == 0.0 for r in rows if r[0] >= estop[0] - 1e-9 for v in r[1:])
+        assert max(r[0] for r in rows) - estop[0] < 2e-3  # the run ended in that period
 
 
 def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: None) -> None:
