@@ -146,3 +146,45 @@ def test_bad_numbers_and_ids_are_4xx_never_500(
     r = c.request(method, path, content=body, headers={**h, "Content-Type": "application/json"})
     assert 400 <= r.status_code < 500, (r.status_code, r.text)
     assert r.json().get("detail"), r.text
+
+
+def test_an_estop_while_the_start_is_checked_reaches_the_new_session(
+    db: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The start's settings take a moment to check (a design, the walk against the range of
+    # motion); an e-stop in that moment used to reach the previous session, or none.
+    import imrac.web._app as app_module
+
+    checked = threading.Event()
+    original = app_module._session_settings
+
+    def slow(*args: Any, **kwargs: Any) -> Any:
+        checked.set()
+        time.sleep(1.0)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(app_module, "_session_settings", slow)
+    with TestClient(create_app(db)) as c:
+        h = login(c, "physio", "physio-secret")
+        assert c.post("/api/sessions", json={"patient_id": 2, "duration_s": 0.2},
+                      headers=h).status_code == 201  # fmt: skip
+        wait_end(c)  # a previous session, ended
+        started: dict[str, Any] = {}
+        t = threading.Thread(
+            target=lambda: started.update(
+                r=c.post("/api/sessions", json={"patient_id": 1, "duration_s": 5}, headers=h)
+            )
+        )
+        t.start()
+        assert checked.wait(30)
+        e = c.post("/api/sessions/live/estop", headers=h)
+        assert e.status_code == 200 and e.json()["state"] in ("starting", "stopping"), e.text
+        t.join(60)
+        assert started["r"].status_code == 201, started["r"].text
+        end = wait_end(c)
+        assert end["outcome"] == "estop" and end["patient_id"] == 1, end
+        # A refused start gives the live view back to the session before it.
+        r = c.post("/api/sessions", json={"patient_id": 1, "duration_s": 5, "device": "nope"},
+                   headers=h)  # fmt: skip
+        assert r.status_code == 422
+        assert c.get("/api/sessions/live").json()["session_id"] == end["session_id"]

@@ -495,6 +495,36 @@ def create_app(
         p = visible_patient(s, user, body.patient_id)
         if p.archived:
             raise HTTPException(409, "this patient is archived")
+        with lock:
+            cur = live["current"]
+            if cur is not None and cur.running:
+                what = "starting" if cur.session_id < 0 else f"session {cur.session_id}"
+                raise HTTPException(
+                    409, f"a session is {cur.state} ({what}, patient {cur.patient_id}): "
+                    "stop it first",
+                )  # fmt: skip
+            # Current from the moment the start is taken, before its settings are checked
+            # (a design may take a moment): a stop or e-stop from then on reaches this
+            # session, never the previous one, and a second start is refused.
+            ls = LiveSession(p.id)
+            previous, live["current"] = cur, ls
+        try:
+            settings = _checked_settings(body, p, s)
+        except BaseException:
+            # Refused before anything moved: the previous session is the live view again.
+            ls.abandon()
+            with lock:
+                if live["current"] is ls:
+                    live["current"] = previous
+            raise
+        try:
+            ls.start(settings, db)
+        except RuntimeError as exc:
+            raise HTTPException(422, f"the session could not start: {exc}") from None
+        return {"session_id": ls.session_id, "status": ls.state,
+                "startup_s": ls.startup_s, "standby": ls.standby}  # fmt: skip
+
+    def _checked_settings(body: SessionIn, p: Patient, s: Session) -> dict[str, Any]:
         design = None
         if body.design_id is not None:
             d = s.get(Design, body.design_id)
@@ -510,24 +540,7 @@ def create_app(
                                 + ", ".join(device_specs))  # fmt: skip
         settings = _session_settings(body, p, rate_hz, design)  # refused before anything
         settings["device_name"], settings["device"] = body.device, device_specs[body.device]
-        with lock:
-            cur = live["current"]
-            if cur is not None and cur.running:
-                what = "starting" if cur.session_id < 0 else f"session {cur.session_id}"
-                raise HTTPException(
-                    409, f"a session is {cur.state} ({what}, patient {cur.patient_id}): "
-                    "stop it first",
-                )  # fmt: skip
-            # Current from now on, while it starts: a stop or e-stop reaches this session,
-            # never the previous one, and a second start is refused.
-            ls = LiveSession(p.id)
-            live["current"] = ls
-        try:
-            ls.start(settings, db)
-        except RuntimeError as exc:
-            raise HTTPException(422, f"the session could not start: {exc}") from None
-        return {"session_id": ls.session_id, "status": ls.state,
-                "startup_s": ls.startup_s, "standby": ls.standby}  # fmt: skip
+        return settings
 
     def _live_or_404() -> LiveSession:
         cur = live["current"]

@@ -529,6 +529,13 @@ class LiveSession:
         self.session_id = int(value)
         threading.Thread(target=self._drain, args=(worker.feed, worker.done), daemon=True).start()
 
+    def abandon(self) -> None:
+        """A start refused before it was handed over (its settings): it never ran."""
+        self.error = self.error or "refused"
+        self._ended.set()
+        with self._news:
+            self._news.notify_all()
+
     def _wait_started(self, done: Any, deadline: float) -> tuple[str, Any]:
         while True:
             try:

@@ -252,7 +252,13 @@ $("session-form").addEventListener("submit", async (ev) => {
   if (body.design_id === "") delete body.design_id; else body.design_id = Number(body.design_id);
   // Start-up takes a second or more (more on a busy machine): no second click meanwhile.
   startInFlight = true; say(""); render();
-  try { await api("POST", "/api/sessions", body); }
+  const clicked = performance.now();
+  try {
+    await api("POST", "/api/sessions", body);
+    // An e-stop pressed while this start was on its way may have reached the server before
+    // it: stop the session it started, again (an e-stop is idempotent).
+    if (estopSentAt > clicked) emergencyStop({ type: "repeat" });
+  }
   catch (e) { say(`The session did not start: ${e.message}`); }
   finally { startInFlight = false; render(); }
 });
@@ -270,8 +276,10 @@ function emergencyStop(ev) {
   if (ev.type === "pointerdown" && ev.button !== 0) return;
   const now = performance.now();
   if (ev.type === "click" && now - estopSentAt < 1000) return; // the click after its own press
-  estopSentAt = now;
-  live.estopClickEpoch = (performance.timeOrigin + now) / 1000;
+  if (ev.type !== "repeat") {  // a repeat keeps the press's time (the latency is the press's)
+    estopSentAt = now;
+    live.estopClickEpoch = (performance.timeOrigin + now) / 1000;
+  }
   fetch("/api/sessions/live/estop", { method: "POST", credentials: "same-origin", headers: { "X-CSRF-Token": csrf || "" } })
     .then(async (r) => {
       const d = await r.json().catch(() => null);
