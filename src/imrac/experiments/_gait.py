@@ -39,13 +39,13 @@ from ..adaptive._reference import (
 )
 from ..control._joints import PerJoint
 from ..metrics._json import json_value
+from ..papers import TABLE2_2019, TABLE3_2023, TABLE4_2023
 from ..plants._chain import ActuatorChain, SensorChain
 from ..plants._joint import JointModel, preset_family
 from ..plants._leg import LegModel, virtual_leg
 from ..sim._sampled import LinearJoints, LoopRecord, PlantStepper, simulate_loop
 from ..stability._margins import ultimate_gain
 from ..trajectories import Trajectory, gait_reference
-from ..tuning._paper import paper_gains
 from ..tuning._zn import zn_pd_gains, zn_pid_gains
 from ._design import DesignSettings, design_controller, fixed_gains, interaction_torque
 from ._spec import ControllerSpec, JointSpec, SpecError
@@ -73,16 +73,16 @@ __all__ = [
     "run_gait_experiment",
 ]
 
-# Printed initial gains.  2023: IMRAC takes the hip from PSO (Table 4) and the knee from GA
-# (Table 3), the choice the paper makes after Table 5.  2019: Z-N (Table 2).
+# Printed initial gains (:mod:`imrac.papers`).  2023: IMRAC takes the hip from PSO (Table 4)
+# and the knee from GA (Table 3), the choice the paper makes after Table 5.  2019: Z-N (Table 2).
 PAPER_INITIAL_GAINS: dict[str, dict[str, tuple[float, ...]]] = {
     "amiri2023": {
-        "hip": tuple(paper_gains("amiri2023:hip", "PSO").values()),
-        "knee": tuple(paper_gains("amiri2023:knee", "GA").values()),
+        "hip": tuple(TABLE4_2023["hip"].values()),
+        "knee": tuple(TABLE3_2023["knee"].values()),
     },
     "amiri2019": {
-        "hip": tuple(paper_gains("amiri2019:hip", "Table 2").values()),
-        "knee": tuple(paper_gains("amiri2019:knee", "Table 2").values()),
+        "hip": tuple(TABLE2_2019["hip"].values()),
+        "knee": tuple(TABLE2_2019["knee"].values()),
     },
 }
 # The papers print no adaptation gains; these let MRAC's gains rise visibly within a 78 s walk

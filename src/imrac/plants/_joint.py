@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..papers import TABLE1_2019, TABLE2_2023, PrintedTable
 from ..stability._poles import poles
 
 FloatArray = NDArray[np.float64]
@@ -206,19 +207,22 @@ def joint_state_space(b: FloatArray, den: FloatArray) -> tuple[FloatArray, Float
     return A, B, np.array([1.0, 0.0, 0.0])
 
 
-# Coefficients exactly as printed: 2019 paper Table 1, 2023 paper Table 2.
+# Coefficients exactly as printed (typed in once, in :mod:`imrac.papers`): 2019 paper Table 1,
+# 2023 paper Table 2.
+_PRINTED_MODELS: Mapping[str, PrintedTable[str, tuple[float, float, float, float, float]]] = {
+    "amiri2019": TABLE1_2019,
+    "amiri2023": TABLE2_2023,
+}
 PRESETS: Mapping[str, JointModel] = {
-    "amiri2019:hip": JointModel(52.1017, 0.001, 0.4396, 3.1604, 8.9409, name="amiri2019:hip"),
-    "amiri2019:knee": JointModel(52.1017, 0.001, 0.1321, 1.1838, 3.4727, name="amiri2019:knee"),
-    "amiri2023:hip": JointModel(26.4499, 0.001, 0.2362, 1.606, 4.6603, name="amiri2023:hip"),
-    "amiri2023:knee": JointModel(25.9909, 0.001, 0.0641, 0.5658, 1.7326, name="amiri2023:knee"),
+    f"{family}:{joint}": JointModel(*coefficients, name=f"{family}:{joint}")
+    for family, table in _PRINTED_MODELS.items()
+    for joint, coefficients in table.items()
 }
 
 PRESET_SOURCES: Mapping[str, str] = {
-    "amiri2019:hip": "Amiri, Ramli, Ibrahim, IEEE Access 7 (2019), Table 1",
-    "amiri2019:knee": "Amiri, Ramli, Ibrahim, IEEE Access 7 (2019), Table 1",
-    "amiri2023:hip": "Amiri, Ramli, Barari, Mathematics 11 (2023) 1564, Table 2",
-    "amiri2023:knee": "Amiri, Ramli, Barari, Mathematics 11 (2023) 1564, Table 2",
+    f"{family}:{joint}": f"{table.source.paper}, {table.source.where}"
+    for family, table in _PRINTED_MODELS.items()
+    for joint in table
 }
 
 

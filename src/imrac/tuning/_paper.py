@@ -1,22 +1,25 @@
-"""Gains printed in the papers (the one place they are typed in)."""
+"""Gains printed in the papers, by preset (the numbers themselves: :mod:`imrac.papers`)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 
+from ..papers import TABLE2_2019, TABLE3_2023, TABLE4_2023
+
 __all__ = ["PAPER_GAINS", "paper_gains"]
 
-# preset -> [(controller, source, gains)], exactly as printed.
+# preset -> [(controller, source, gains)], exactly as printed (typed in once, in
+# :mod:`imrac.papers`).
 PAPER_GAINS: Mapping[str, list[tuple[str, str, dict[str, float]]]] = {
-    "amiri2019:hip": [("pid", "2019 Table 2 (Z-N)", {"Kp": 5.2522, "Ki": 9.9557, "Kd": 0.3898})],
-    "amiri2019:knee": [("pid", "2019 Table 2 (Z-N)", {"Kp": 2.1933, "Ki": 3.9952, "Kd": 0.1823})],
+    "amiri2019:hip": [("pid", "2019 Table 2 (Z-N)", dict(TABLE2_2019["hip"]))],
+    "amiri2019:knee": [("pid", "2019 Table 2 (Z-N)", dict(TABLE2_2019["knee"]))],
     "amiri2023:hip": [
-        ("pd", "2023 Table 3 (GA)", {"K": 1.6017, "Lambda": 2.1741}),
-        ("pd", "2023 Table 4 (PSO)", {"K": 5.3422, "Lambda": 19.9215}),
+        ("pd", "2023 Table 3 (GA)", dict(TABLE3_2023["hip"])),
+        ("pd", "2023 Table 4 (PSO)", dict(TABLE4_2023["hip"])),
     ],
     "amiri2023:knee": [
-        ("pd", "2023 Table 3 (GA)", {"K": 2.7663, "Lambda": 8.9214}),
-        ("pd", "2023 Table 4 (PSO)", {"K": 6.9391, "Lambda": 22.4260}),
+        ("pd", "2023 Table 3 (GA)", dict(TABLE3_2023["knee"])),
+        ("pd", "2023 Table 4 (PSO)", dict(TABLE4_2023["knee"])),
     ],
 }
 
