@@ -1,4 +1,5 @@
-"""Tests of imrac.metrics: trapezoid weights, integral criteria, step_info, tracking metrics.
+"""Tests of imrac.metrics: trapezoid weights, integral criteria, step_info, tracking metrics,
+horizons (itae_horizon, ae_horizons, first_reach_time).
 
 Reference values come from closed-form responses, scipy (quadrature and step simulation),
 python-control's ``step_info`` on the same samples, and the MATLAB ``stepinfo``
@@ -16,6 +17,7 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy import integrate, signal
 
+from imrac.metrics import ae_horizons, first_reach_time, itae_horizon
 from imrac.metrics._step import IntegralCriteria, integral_criteria, step_info, trapezoid_weights
 from imrac.metrics._tracking import tracking_metrics
 
@@ -421,3 +423,74 @@ def test_tracking_metrics_of_a_diverged_run_are_not_numbers() -> None:
     # an explicit verdict masks a finite but unstable run, and leaves the others alone
     v = tracking_metrics([[0.1, 0.2], [0.1, 5.0]], stable=[True, False])
     assert v.me.tolist()[0] == pytest.approx(0.2) and math.isnan(v.me.tolist()[1])
+
+
+# --- horizons: itae_horizon, ae_horizons, first_reach_time ----------------------------------
+def test_itae_horizon_closed_form_and_scipy() -> None:
+    t = np.linspace(0.0, 2.0, 20001)
+    # Constant error 1: ITAE(T) = T²/2, so the horizon of a target f is sqrt(2 f).
+    for target in (0.02, 0.5, 1.3):
+        assert itae_horizon(t, np.ones_like(t), target) == pytest.approx(
+            math.sqrt(2.0 * target), rel=1e-6
+        )
+    # A decaying error: scipy's cumulative trapezoid of t|e| interpolated at the target.
+    e = np.exp(-3.0 * t) * np.cos(7.0 * t)
+    cum = integrate.cumulative_trapezoid(t * np.abs(e), t, initial=0.0)
+    target = 0.6 * float(cum[-1])
+    k = int(np.flatnonzero(cum >= target)[0])
+    ref = float(np.interp(target, cum[k - 1 : k + 1], t[k - 1 : k + 1]))
+    assert itae_horizon(t, e, target) == pytest.approx(ref, rel=1e-12)
+
+
+def test_itae_horizon_none_when_never_or_at_once_reached() -> None:
+    t = np.linspace(0.0, 1.0, 101)
+    assert itae_horizon(t, np.ones_like(t), 0.6) is None  # ITAE(1) = 0.5
+    assert itae_horizon(t, np.ones_like(t), 0.0) is None  # reached at the first sample
+
+
+def test_ae_horizons_closed_form_ramp_and_brute_force() -> None:
+    dt = 0.01
+    t = np.arange(1001) * dt
+    # |e_n| = a n: the mean over samples 0..n is a n / 2, so AE = f at n = 2 f / a.
+    a, target = 0.002, 0.3
+    (h,) = ae_horizons(t, -a * np.arange(t.size), target)
+    assert h == pytest.approx(2.0 * target / a * dt, rel=1e-9)
+    # Several crossings: brute-force running means and a linear interpolation per sign change.
+    e = np.sin(3.0 * t) * np.exp(-0.2 * t) + 0.1
+    running = np.array([np.mean(np.abs(e[: n + 1])) for n in range(t.size)])
+    level = 0.45
+    ref = []
+    for n in range(t.size - 1):
+        lo, hi = running[n] - level, running[n + 1] - level
+        if np.sign(lo) != np.sign(hi):
+            ref.append(t[n] + (t[n + 1] - t[n]) * (-lo) / (hi - lo))
+    got = ae_horizons(t, e, level)
+    assert len(got) == len(ref) >= 2
+    assert_allclose(got, ref, rtol=1e-9)
+    assert ae_horizons(t, e, 10.0) == []
+
+
+def test_first_reach_time_closed_form_first_order_lag() -> None:
+    t = np.linspace(0.0, 5.0, 5001)
+    y = 1.0 - np.exp(-t)
+    # 1 - exp(-t) = 0.8 at t = ln 5.
+    assert first_reach_time(t, y, 0.8) == pytest.approx(math.log(5.0), abs=1e-6)
+    assert first_reach_time(t, y, 1.0) is None  # approached, never reached
+    assert first_reach_time(t, y, 0.0) == 0.0  # the first sample
+    assert first_reach_time(t, y, math.nan) is None
+    # An underdamped response first reaches its final value before its peak: the first of
+    # the crossings of 1 (closed form: ωd t = π - φ for y = 1 - e^{-ζωt} sin(ωd t + φ)/√(1-ζ²)).
+    zeta, wn = 0.3, 4.0
+    wd, phi = wn * math.sqrt(1 - zeta**2), math.acos(zeta)
+    y2 = 1 - np.exp(-zeta * wn * t) * np.sin(wd * t + phi) / math.sqrt(1 - zeta**2)
+    assert first_reach_time(t, y2, 1.0) == pytest.approx((math.pi - phi) / wd, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("time", "signal"),
+    [([0.0, 1.0], [1.0]), ([[0.0, 1.0]], [[1.0, 2.0]]), ([0.0], [1.0]), ([0.0, 0.0], [1.0, 2.0])],
+)
+def test_horizon_functions_reject_bad_signals(time: object, signal: object) -> None:
+    for fn in (itae_horizon, ae_horizons, first_reach_time):
+        with pytest.raises(ValueError):
+            fn(time, signal, 0.5)  # type: ignore[arg-type]

@@ -15,6 +15,7 @@ from imrac.sim import (
     closed_loop,
     sample_times,
     sampled_loop_poles,
+    sampled_loop_radius,
     simulate_loop,
     step_costs,
     step_response,
@@ -147,6 +148,29 @@ def test_sampled_loop_poles_match_python_control(kind: str) -> None:
     ref = ref[np.abs(ref) > 1e-9]
     assert ours.shape == ref.shape
     np.testing.assert_allclose(ours, ref, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_sampled_loop_radius_matches_scipy_characteristic_polynomial(delay: int) -> None:
+    # max |z| of the 1 kHz PD loop from scipy's ZOH plant and the discrete PD written by hand:
+    # C(z) = K + K Λ (z − 1)/((Tf + dt) z − Tf), the measurement delayed by z^-delay.
+    p = PRESETS["amiri2023:knee"]
+    dt, tf_ = 1e-3, 2e-3
+    gains = np.array([[2.7663, 8.9214], [6.9391, 22.4260], [0.5, 0.02]])
+    nz, dz, _ = scipy.signal.cont2discrete(([p.b], p.den), dt, method="zoh")
+    nz = np.trim_zeros(np.ravel(nz), "f")
+    ref = []
+    for k, lam in gains:
+        den_c = np.array([tf_ + dt, -tf_])
+        num_c = np.polyadd(k * den_c, k * lam * np.array([1.0, -1.0]))
+        plant_side = np.polymul(np.polymul(den_c, np.ravel(dz)), [1.0] + [0.0] * delay)
+        ref.append(float(np.max(np.abs(np.roots(np.polyadd(plant_side, np.polymul(num_c, nz)))))))
+    ctrl = PD(gains[:, 0], gains[:, 1], dt=dt, derivative_filter_s=tf_)
+    ours = sampled_loop_radius(ZOHPlant(as_plant_batch(p).broadcast_to(3), dt), ctrl,
+                               delay_samples=delay)  # fmt: skip
+    assert ours.shape == (3,)
+    np.testing.assert_allclose(ours, ref, rtol=1e-7)
+    assert ours[1] > 1.0 > ours[2]  # the printed PSO gains are unstable at 1 kHz
 
 
 @pytest.mark.parametrize("delay", [0, 2])

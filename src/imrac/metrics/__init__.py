@@ -1,5 +1,6 @@
 """Step and tracking metrics (pure numerics)."""
 
+from ._horizons import ae_horizons, first_reach_time, itae_horizon
 from ._running import RunningPercentiles, RunningTracking
 from ._step import IntegralCriteria, StepInfo, integral_criteria, step_info, trapezoid_weights
 from ._tracking import TrackingMetrics, tracking_metrics
@@ -10,7 +11,10 @@ __all__ = [
     "RunningTracking",
     "StepInfo",
     "TrackingMetrics",
+    "ae_horizons",
+    "first_reach_time",
     "integral_criteria",
+    "itae_horizon",
     "step_info",
     "tracking_metrics",
     "trapezoid_weights",

@@ -16,6 +16,7 @@ from ._step import (
     StepResponse,
     sampled_loop_margins,
     sampled_loop_poles,
+    sampled_loop_radius,
     step_response,
 )
 
@@ -34,6 +35,7 @@ __all__ = [
     "sample_times",
     "sampled_loop_margins",
     "sampled_loop_poles",
+    "sampled_loop_radius",
     "simulate_loop",
     "simulate_open_loop",
     "step_costs",

@@ -31,6 +31,7 @@ __all__ = [
     "StepResponse",
     "sampled_loop_margins",
     "sampled_loop_poles",
+    "sampled_loop_radius",
     "step_response",
 ]
 
@@ -161,6 +162,33 @@ def sampled_loop_poles(
     eig = np.linalg.eigvals(F).astype(np.complex128)
     order = np.argsort(-np.abs(eig), axis=-1, kind="stable")
     return np.take_along_axis(eig, order, axis=-1)
+
+
+def sampled_loop_radius(
+    plant: ZOHPlant, controller: PD | PID, *, delay_samples: int = 0
+) -> FloatArray:
+    """Largest closed-loop pole magnitude ``max |z|`` of the linear sampled-data loop.
+
+    The spectral radius of the loop map of :func:`sampled_loop_poles` (no saturation, no
+    quantisation): below 1 the sampled loop is stable, above 1 it diverges (or, saturated,
+    rings in a limit cycle).
+
+    Parameters
+    ----------
+    plant : ZOHPlant
+        The sampled plants (batch of N, or broadcast against the controller's gains).
+    controller : PD or PID
+        The discrete controller (batched gains); its ``u_max`` is ignored.
+    delay_samples : int, optional
+        Measurement delay in samples (default 0).
+
+    Returns
+    -------
+    ndarray (N,)
+        ``max |z|`` of each member's loop.
+    """
+    zp = sampled_loop_poles(plant, controller, delay_samples=delay_samples)
+    return np.asarray(np.max(np.abs(zp), axis=-1), dtype=np.float64)
 
 
 @dataclass(frozen=True)
