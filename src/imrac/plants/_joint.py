@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InputError
 from ..papers import TABLE1_2019, TABLE2_2023, PrintedTable
 from ..stability._poles import poles
 
@@ -31,7 +32,7 @@ __all__ = [
 ]
 
 
-class PlantError(ValueError):
+class PlantError(InputError):
     """A plant description that cannot be used (bad coefficient, unknown preset, wrong order)."""
 
 

@@ -9,9 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..control import PD
-from ..papers import (
-    SRC_2023,
-)
+from ..papers import SRC_2023
 from ..plants import as_plant_batch
 from ..sim import ZOHPlant, sampled_loop_radius
 from ..tuning import PSOOptions, StepObjective

@@ -6,9 +6,7 @@ import itertools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from ..papers import (
-    TABLE5_2023,
-)
+from ..papers import TABLE5_2023
 from ._report import fmt
 from ._settings import METHOD_LABEL, V_MAX
 from ._tables_2023 import Joint2023

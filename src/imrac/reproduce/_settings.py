@@ -5,9 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from ..papers import (
-    WALK_DURATION_2023,
-)
+from ..errors import InputError
+from ..papers import WALK_DURATION_2023
 from ..tuning import PSOOptions
 from ..tuning._paper import PAPER_GAINS
 
@@ -78,7 +77,7 @@ NOT_IN_PAPER = "not in the paper"
 METHOD_LABEL = {"ga": "GA", "pso": "PSO", "zn": "Z-N"}
 
 
-class ReproduceError(ValueError):
+class ReproduceError(InputError):
     """Settings that cannot be used (unknown paper, output path that is a file, bad seed)."""
 
 

@@ -8,9 +8,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from ..control import make_controller
-from ..papers import (
-    SRC_2019,
-)
+from ..papers import SRC_2019
 from ..plants import get_preset
 from ..sim import StepResponse, step_response
 from ..stability import ultimate_gain

@@ -4,10 +4,7 @@ exoskeleton and on the identified models alone; Figs 8-11."""
 from __future__ import annotations
 
 from ..experiments._gait import DEFAULT_RATES
-from ..papers import (
-    SRC_2023,
-    TABLE6_2023,
-)
+from ..papers import SRC_2023, TABLE6_2023
 from ._report import Part, fmt
 from ._settings import CONTROLLER_LABEL, DESIGNED, DT, V_MAX
 from ._walks import (

@@ -13,12 +13,7 @@ from numpy.typing import NDArray
 
 from ..control import PD
 from ..metrics import ae_horizons, first_reach_time, itae_horizon, trapezoid_weights
-from ..papers import (
-    CONVERGENCE_ITERATIONS_2023,
-    FINAL_OBJECTIVE_2023,
-    SRC_2023,
-    TABLE5_2023,
-)
+from ..papers import CONVERGENCE_ITERATIONS_2023, FINAL_OBJECTIVE_2023, SRC_2023, TABLE5_2023
 from ..plants import JointModel
 from ..sim import StepResponse, step_response
 from ..tuning import TuningResult

@@ -9,9 +9,7 @@ import numpy as np
 
 from ..control import make_controller
 from ..metrics import first_reach_time
-from ..papers import (
-    FINAL_OBJECTIVE_2023,
-)
+from ..papers import FINAL_OBJECTIVE_2023
 from ..plants import ActuatorChain, get_preset
 from ..sim import StepResponse, step_response
 from ..tuning import PSOOptions, StepObjective, tune
