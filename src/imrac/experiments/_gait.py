@@ -62,10 +62,12 @@ V_MAX = SUPPLY_V  # the actuator chain's saturation (imrac.defaults)
 __all__ = [
     "ADAPTIVE",
     "CONTROLLERS",
+    "DEFAULT_RATES",
     "PAPER_INITIAL_GAINS",
     "ExperimentError",
     "GaitExperiment",
     "GaitResult",
+    "Truth",
     "controller_spec",
     "design_settings",
     "designed_spec",

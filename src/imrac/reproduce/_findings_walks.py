@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..experiments._gait import DEFAULT_RATES
+from ..experiments import DEFAULT_RATES
 from ..papers import TABLE3_2019, TABLE6_2023
 from ..plants import ActuatorChain, preset_family
 from ._report import fmt, pct_plain

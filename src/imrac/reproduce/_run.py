@@ -15,7 +15,7 @@ import numpy as np
 import scipy
 
 from .. import __version__
-from ..metrics._json import json_value
+from ..metrics import json_value
 from ..tuning import PSOOptions
 from ._claims import claims_table
 from ._findings_walks import findings_walking

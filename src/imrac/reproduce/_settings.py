@@ -6,9 +6,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from ..errors import InputError
-from ..papers import WALK_DURATION_2023
+from ..papers import TABLE2_2019, TABLE3_2023, TABLE4_2023, WALK_DURATION_2023
 from ..tuning import PSOOptions
-from ..tuning._paper import PAPER_GAINS
 
 __all__ = [
     "AGREES",
@@ -82,11 +81,14 @@ class ReproduceError(InputError):
 
 
 def printed_gains(plant: str, tag: str) -> dict[str, float]:
-    """Printed gains of ``plant`` whose source label contains ``(tag)``."""
-    for _, source, gains in PAPER_GAINS[plant]:
-        if f"({tag})" in source:
-            return dict(gains)
-    raise KeyError(f"no printed {tag} gains for {plant}")  # pragma: no cover
+    """Printed gains of the preset ``plant`` from the table of ``tag`` (Z-N, GA, PSO)."""
+    family, joint = plant.split(":")
+    table = {
+        ("amiri2019", "Z-N"): TABLE2_2019,
+        ("amiri2023", "GA"): TABLE3_2023,
+        ("amiri2023", "PSO"): TABLE4_2023,
+    }[(family, tag)]
+    return dict(table[joint])
 
 
 # --- walking experiments: 2023 Table 6, 2019 Table 3, the papers' claims ---------------------

@@ -3,7 +3,7 @@ exoskeleton; Figs 10-12."""
 
 from __future__ import annotations
 
-from ..experiments._gait import DEFAULT_RATES
+from ..experiments import DEFAULT_RATES
 from ..papers import SRC_2019, TABLE3_2019, WALK_DURATION_2023
 from ._report import Part, fmt
 from ._settings import DT

@@ -13,8 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..control import PD, PID
-from ..experiments import GaitExperiment, GaitResult, run_gait_experiment
-from ..experiments._gait import Truth
+from ..experiments import GaitExperiment, GaitResult, Truth, run_gait_experiment
 from ..plants import JointModel, as_plant_batch, preset_family
 from ..sim import ZOHPlant, sampled_loop_radius
 from ..trajectories import sine_reference
