@@ -15,7 +15,7 @@ ROOT = Path(imrac.__file__).resolve().parent
 NUMERICS = {"plants", "sim", "control", "adaptive", "tuning", "metrics", "stability",
             "trajectories", "identify"}  # fmt: skip
 ORCHESTRATION = {"experiments"}
-UNDER_EVERY_ROOM = {"errors", "defaults", "_checks", "_jitcache", "_numba", "_choices"}
+UNDER_EVERY_ROOM = {"errors", "defaults", "_checks", "papers", "_jitcache", "_numba", "_choices"}
 
 
 def _room(module: str) -> str:
@@ -107,11 +107,10 @@ def test_a_result_plots_itself_through_plotting() -> None:
         close_figure(fig)
 
 
-# The CLI modules and reproduce still reach into private modules; they are being rebuilt as
-# packages (issue 17: imrac/cli/, imrac/reproduce/), which will take these off the list.
+# The CLI modules still reach into private modules; they are being rebuilt as a package
+# (issue 17: imrac/cli/), which will take them off the list (imrac/reproduce/ is done).
 PENDING = {"imrac.cli", "imrac.cli_campaign", "imrac.cli_design", "imrac.cli_experiment",
-           "imrac.cli_identify", "imrac.cli_runtime", "imrac.cli_web",
-           "imrac.reproduce"}  # fmt: skip
+           "imrac.cli_identify", "imrac.cli_runtime", "imrac.cli_web"}  # fmt: skip
 
 
 def test_adapters_use_the_other_packages_public_faces() -> None:

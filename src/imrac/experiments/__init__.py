@@ -12,11 +12,13 @@ from ._design import (
 )
 from ._gait import (
     CONTROLLERS,
+    DEFAULT_RATES,
     JOINTS,
     PAPER_INITIAL_GAINS,
     ExperimentError,
     GaitExperiment,
     GaitResult,
+    Truth,
     controller_spec,
     design_settings,
     designed_spec,
@@ -30,6 +32,7 @@ from ._spec import LAWS, SPEC_VERSION, ControllerSpec, JointSpec, SpecError, mod
 
 __all__ = [
     "CONTROLLERS",
+    "DEFAULT_RATES",
     "DESIGN_METHODS",
     "JOINTS",
     "LAWS",
@@ -46,6 +49,7 @@ __all__ = [
     "JointSpec",
     "SessionPlan",
     "SpecError",
+    "Truth",
     "closed_loop_model",
     "controller_spec",
     "design_controller",

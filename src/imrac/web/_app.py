@@ -1,11 +1,13 @@
 """The clinician and patient interface: a FastAPI application over the runtime and the store.
 
 Security: accounts with argon2id password hashes, roles ``physiotherapist`` and ``patient``; a
-login gives a random session token in an HttpOnly, SameSite=Strict cookie and a CSRF token that
-every state-changing request must echo in ``X-CSRF-Token``; failed logins are rate-limited per
-user name and per client; a patient sees only their own record and sessions and can start
-nothing; every motor-control endpoint requires the physiotherapist role.  A session whose walk
-would leave the patient's range of motion is refused before anything moves.
+login gives a random session token in an HttpOnly, SameSite=Strict cookie (``Secure`` over
+HTTPS, or always if asked) and a CSRF token that every state-changing request must echo in
+``X-CSRF-Token``; failed logins are throttled per client address and per account
+(:mod:`imrac.web._auth`); every response carries a content security policy and the other
+security headers; a patient sees only their own record and sessions and can start nothing;
+every motor-control endpoint requires the physiotherapist role.  A session whose walk would
+leave the patient's range of motion is refused before anything moves.
 """
 
 import contextlib
@@ -22,39 +24,30 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-from argon2 import PasswordHasher
-from argon2.exceptions import VerificationError
 from fastapi import Cookie, Depends, FastAPI, Header, HTTPException, Query, Request, Response
 from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
-from sqlalchemy import Engine, delete, func, select
+from sqlalchemy import Engine, delete, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from ..store import StoreError, engine_for, list_sessions, load_session, write_session
+from ._auth import LoginThrottle, SecurityHeaders, address_key, hash_password
 from ._history import PLAIN_OUTCOME, summarize
 from ._live import LiveSession
-from ._models import Design, LoginAttempt, Patient, User, WebSession
+from ._models import Design, Patient, User, WebSession
 
 __all__ = ["DEFAULT_DEVICES", "check_devices", "create_app", "hash_password"]
 
 ROLES = ("physiotherapist", "patient")
 SESSION_TTL_S = 8 * 3600
-MAX_FAILURES = 5
-FAILURE_WINDOW_S = 300.0
 COOKIE = "imrac_session"
 DEVICE_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,39}$"
 DEFAULT_DEVICES = {"virtual": "virtual"}
 RECORD_NUMBER = r"^[A-Za-z0-9][A-Za-z0-9/._-]*$"
 STREAM_S = 20.0  # a live stream's length; the browser reconnects where it left off
 _PENDING = object()
-_hasher = PasswordHasher()
-
-
-def hash_password(password: str) -> str:
-    """argon2id hash of ``password``."""
-    return _hasher.hash(password)
 
 
 class _Body(BaseModel):
@@ -190,12 +183,19 @@ def check_devices(devices: Mapping[str, str]) -> dict[str, str]:
 
 
 def create_app(
-    db: str = "imrac.db", *, rate_hz: float = 1000.0, devices: Mapping[str, str] | None = None
+    db: str = "imrac.db",
+    *,
+    rate_hz: float = 1000.0,
+    devices: Mapping[str, str] | None = None,
+    secure_cookies: bool = False,
 ) -> FastAPI:
     """The ASGI application over the store ``db`` (SQLite path or database URL).
 
     ``devices`` maps the names the page may choose to device specifications (default: one
     simulated exoskeleton, ``{"virtual": "virtual"}``); the page never names a port or host.
+    ``secure_cookies`` marks the session cookie ``Secure`` on every login, not only on those
+    that arrive over HTTPS (behind a proxy that terminates TLS but is not trusted with
+    forwarded headers).
     """
     device_specs = check_devices(DEFAULT_DEVICES if devices is None else devices)
     engine: Engine = engine_for(db)
@@ -209,6 +209,11 @@ def create_app(
 
     app = FastAPI(title="imrac", version="0.1.0", lifespan=lifespan,
                   description="Clinician and patient interface of imrac")  # fmt: skip
+    # Outermost, outside Starlette's own error middleware: a 500 carries the headers too.
+    build_stack = app.build_middleware_stack
+    app.build_middleware_stack = lambda: SecurityHeaders(build_stack())  # type: ignore[method-assign]
+    throttle = LoginThrottle()
+    app.state.login_throttle = throttle  # the tests move its clock
 
     @app.exception_handler(RequestValidationError)
     async def invalid_request(_request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -281,44 +286,41 @@ def create_app(
     # ------------------------------------------------------------------- auth
 
     @app.post("/api/login")
-    def login(body: LoginIn, request: Request, response: Response, s: DB) -> dict[str, Any]:
-        client = request.client.host if request.client else "?"
-        keys = [f"user:{body.username}", f"ip:{client}"]
-        since = time.time() - FAILURE_WINDOW_S
-        for key in keys:
-            n = s.scalar(select(func.count()).select_from(LoginAttempt)
-                         .where(LoginAttempt.key == key, LoginAttempt.at > since))  # fmt: skip
-            if n is not None and n >= MAX_FAILURES:
-                raise HTTPException(429, "too many failed logins: wait five minutes")
+    def login(body: LoginIn, request: Request, response: Response, s: DB) -> Any:
+        # The client address is the connection's, or what a proxy trusted by `imrac serve
+        # --trusted-proxy` forwarded (uvicorn rewrites it; nothing here reads the headers).
+        addr = address_key(request.client.host if request.client else "?")
         user = s.scalar(select(User).where(User.username == body.username))
-        ok = False
-        if user is not None:
-            try:
-                ok = _hasher.verify(user.password_hash, body.password)
-            except VerificationError:
-                ok = False
-        if not ok or user is None:
-            for key in keys:
-                s.add(LoginAttempt(key=key, at=time.time()))
-            s.commit()
-            raise HTTPException(401, "wrong user name or password")
-        s.execute(delete(LoginAttempt).where(LoginAttempt.key == keys[0]))
+        wait, pending = throttle.begin(s, addr, user)
+        if wait:
+            return JSONResponse(
+                status_code=429, headers={"Retry-After": str(wait)},
+                content={"detail": f"too many failed logins: try again in {wait} s"},
+            )  # fmt: skip
+        if not throttle.verify(user, body.password) or user is None:
+            raise HTTPException(401, "wrong user name or password")  # counted by begin
+        throttle.succeeded(s, addr, user, pending)
         ws = WebSession(
             token=secrets.token_urlsafe(32), user_id=user.id, csrf=secrets.token_urlsafe(32),
             expires_at=time.time() + SESSION_TTL_S,
         )  # fmt: skip
         s.add(ws)
         s.commit()
-        response.set_cookie(COOKIE, ws.token, httponly=True, samesite="strict",
+        # Secure over HTTPS: the scheme is the connection's, or a trusted proxy's
+        # X-Forwarded-Proto (uvicorn's proxy headers, only with --trusted-proxy).
+        secure = secure_cookies or request.url.scheme == "https"
+        response.set_cookie(COOKIE, ws.token, httponly=True, samesite="strict", secure=secure,
                             max_age=SESSION_TTL_S, path="/")  # fmt: skip
         return {"username": user.username, "role": user.role, "patient_id": user.patient_id,
                 "csrf": ws.csrf}  # fmt: skip
 
     @app.post("/api/logout")
-    def logout(user: Mutating, auth: Auth, response: Response, s: DB) -> dict[str, str]:
+    def logout(user: Mutating, auth: Auth, request: Request, response: Response, s: DB
+               ) -> dict[str, str]:  # fmt: skip
         s.execute(delete(WebSession).where(WebSession.token == auth[1].token))
         s.commit()
-        response.delete_cookie(COOKIE, path="/")
+        response.delete_cookie(COOKIE, path="/", httponly=True, samesite="strict",
+                               secure=secure_cookies or request.url.scheme == "https")  # fmt: skip
         return {"status": "logged out"}
 
     @app.get("/api/me")
@@ -493,6 +495,36 @@ def create_app(
         p = visible_patient(s, user, body.patient_id)
         if p.archived:
             raise HTTPException(409, "this patient is archived")
+        with lock:
+            cur = live["current"]
+            if cur is not None and cur.running:
+                what = "starting" if cur.session_id < 0 else f"session {cur.session_id}"
+                raise HTTPException(
+                    409, f"a session is {cur.state} ({what}, patient {cur.patient_id}): "
+                    "stop it first",
+                )  # fmt: skip
+            # Current from the moment the start is taken, before its settings are checked
+            # (a design may take a moment): a stop or e-stop from then on reaches this
+            # session, never the previous one, and a second start is refused.
+            ls = LiveSession(p.id)
+            previous, live["current"] = cur, ls
+        try:
+            settings = _checked_settings(body, p, s)
+        except BaseException:
+            # Refused before anything moved: the previous session is the live view again.
+            ls.abandon()
+            with lock:
+                if live["current"] is ls:
+                    live["current"] = previous
+            raise
+        try:
+            ls.start(settings, db)
+        except RuntimeError as exc:
+            raise HTTPException(422, f"the session could not start: {exc}") from None
+        return {"session_id": ls.session_id, "status": ls.state,
+                "startup_s": ls.startup_s, "standby": ls.standby}  # fmt: skip
+
+    def _checked_settings(body: SessionIn, p: Patient, s: Session) -> dict[str, Any]:
         design = None
         if body.design_id is not None:
             d = s.get(Design, body.design_id)
@@ -508,24 +540,7 @@ def create_app(
                                 + ", ".join(device_specs))  # fmt: skip
         settings = _session_settings(body, p, rate_hz, design)  # refused before anything
         settings["device_name"], settings["device"] = body.device, device_specs[body.device]
-        with lock:
-            cur = live["current"]
-            if cur is not None and cur.running:
-                what = "starting" if cur.session_id < 0 else f"session {cur.session_id}"
-                raise HTTPException(
-                    409, f"a session is {cur.state} ({what}, patient {cur.patient_id}): "
-                    "stop it first",
-                )  # fmt: skip
-            # Current from now on, while it starts: a stop or e-stop reaches this session,
-            # never the previous one, and a second start is refused.
-            ls = LiveSession(p.id)
-            live["current"] = ls
-        try:
-            ls.start(settings, db)
-        except RuntimeError as exc:
-            raise HTTPException(422, f"the session could not start: {exc}") from None
-        return {"session_id": ls.session_id, "status": ls.state,
-                "startup_s": ls.startup_s, "standby": ls.standby}  # fmt: skip
+        return settings
 
     def _live_or_404() -> LiveSession:
         cur = live["current"]
