@@ -718,6 +718,20 @@ async function showPast(id) {
 
 // ------------------------------------------------------- engineering tools
 
+// How a design differs from the one before it: each gain's change in per cent, and the pole
+// radius' change (the server computes them: /api/patients/{id}/designs, "compared").
+function compared(c) {
+  if (!c) return "first design";
+  const parts = [];
+  for (const [j, v] of Object.entries(c.joints)) {
+    const g = Object.entries(v.gains).filter(([, x]) => x !== null)
+      .map(([k, x]) => `${k} ${x >= 0 ? "+" : ""}${(100 * x).toFixed(0)} %`).join(", ");
+    const z = v.pole_radius === null ? "" : `, |z| ${v.pole_radius >= 0 ? "+" : ""}${v.pole_radius.toFixed(4)}`;
+    parts.push(`${j}: ${g}${z}`);
+  }
+  return `vs #${c.previous_id}: ${parts.join("; ")}`;
+}
+
 function fmtGains(g) { return Object.entries(g).map(([k, v]) => `${k} ${Number(v).toPrecision(4)}`).join(", "); }
 
 async function loadDesigns() {
@@ -736,7 +750,9 @@ async function loadDesigns() {
       : `c = ${pv.adaptation_c}${pv.adaptation_helps ? "" : " (no gain over fixed)"}`;
     const cells = [d.id, d.name || "—", d.law, fmtGains(d.joints.hip.gains), fmtGains(d.joints.knee.gains),
       Number.isFinite(zmax) ? zmax.toFixed(4) : "—", Number.isFinite(pm) ? pm.toFixed(1) : "—", adapt,
-      `${pv.method || "file"}, seed ${pv.seed ?? "—"}, ${pv.date || ""}, imrac ${pv.imrac_version || "?"}, models ${d.models_digest}, ${d.rate_hz} Hz`];
+      `${pv.method || "file"}, seed ${pv.seed ?? "—"}, ${pv.date || ""}, imrac ${pv.imrac_version || "?"}, models ${d.models_digest}, ${d.rate_hz} Hz`
+        + (pv.body ? `, for ${pv.body.body_mass_kg} kg, thigh ${pv.body.thigh_length_m} m, shank ${pv.body.shank_length_m} m` : ""),
+      compared(d.compared)];
     for (const c of cells) { const td = document.createElement("td"); td.textContent = String(c); tr.append(td); }
     const td = document.createElement("td"); const a = document.createElement("a");
     a.href = `/api/designs/${d.id}/file`; a.textContent = "download"; td.append(a); tr.append(td);
