@@ -61,12 +61,20 @@ def _imports(path: Path, package: str) -> list[tuple[str, int, str | None]]:
     return [x for x in out if x[0] == "imrac" or x[0].startswith("imrac.")]
 
 
-def test_no_room_imports_upward() -> None:
-    checked, wrong = 0, []
+def _modules() -> list[tuple[Path, str, str]]:
+    """(file, module, package it is in) of every module of imrac."""
+    out = []
     for path in sorted(ROOT.rglob("*.py")):
         rel = path.relative_to(ROOT).with_suffix("").parts
         module = ".".join(("imrac", *rel)).removesuffix(".__init__")
-        package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+        out.append((path, module, module if path.name == "__init__.py" else
+                    module.rsplit(".", 1)[0]))  # fmt: skip
+    return out
+
+
+def test_no_room_imports_upward() -> None:
+    checked, wrong = 0, []
+    for path, module, package in _modules():
         room = _room(module)
         if room not in ALLOWED:
             continue  # adapters may import any room below them
@@ -115,10 +123,7 @@ PENDING = {"imrac.cli", "imrac.cli_campaign", "imrac.cli_design", "imrac.cli_exp
 
 def test_adapters_use_the_other_packages_public_faces() -> None:
     checked, wrong = 0, []
-    for path in sorted(ROOT.rglob("*.py")):
-        rel = path.relative_to(ROOT).with_suffix("").parts
-        module = ".".join(("imrac", *rel)).removesuffix(".__init__")
-        package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    for path, module, package in _modules():
         room = _room(module)
         if not room.startswith("adapter") or module in PENDING:
             continue
