@@ -457,7 +457,7 @@ def test_estop_while_starting(server: tuple[str, Path], both_cores_busy: None) -
         expect(page.locator("#session-state")).to_have_attribute("data-state", "starting")
         _shot(page, "starting-1-before-estop")
         page.click("#estop")
-        was = _state(page)
+        was = _state(page)  # the page's view when the press went out: a session, not idle
         _wait_state(page, "ended", STARTUP_TIMEOUT_MS + PROGRESS_TIMEOUT_MS)
         assert page.evaluate("window.imracLive.outcome") == "estop"
         expect(page.locator("#state-label")).to_have_text("Ended: emergency stop")
@@ -467,10 +467,14 @@ def test_estop_while_starting(server: tuple[str, Path], both_cores_busy: None) -
         _shot(page, "starting-2-estopped")
         session_id = int(page.evaluate("window.imracLive.session_id"))
         # What the server found the session in when the e-stop reached it: with the standby's
-        # start-up now 0.1-0.5 s the press can land after the first period.
+        # start-up now 0.1-0.5 s the press can land after the first period, so both branches
+        # are judged below (tests/test_web_sessions.py holds a start in `starting` and
+        # catches that state every time).
         server_saw = page.evaluate("window.imracLive.estop && window.imracLive.estop.state")
+        live = page.evaluate("window.imracLive")
         _no_page_errors(page)
-    assert was in ("starting", "stopping", "ended"), was
+    assert was in ("starting", "running", "stopping", "ended"), was
+    assert server_saw in ("starting", "running"), server_saw
     events, rows = _record(db, session_id)
     estop = [t for t, kind, cause in events if kind == "fault" and "emergency" in cause]
     assert len(estop) == 1, events
@@ -479,10 +483,11 @@ def test_estop_while_starting(server: tuple[str, Path], both_cores_busy: None) -
         # (tests/test_web_sessions.py catches this state every time, on a fresh server).
         assert all(v == 0.0 for r in rows for v in r[1:]), "e-stopped while starting, it moved"
         assert estop == [0.0], events
-    else:
-        assert server_saw == "running", server_saw
+    else:  # running: zero from the e-stop's period on, and the run ended in that period
+        latency = float(live["estop"]["acted_epoch"]) - float(live["estopClickEpoch"])
+        assert latency <= ESTOP_BUDGET_S, f"{latency * 1e3:.0f} ms from the press to zero duty"
         assert all(v == 0.0 for r in rows if r[0] >= estop[0] - 1e-9 for v in r[1:])
-        assert max(r[0] for r in rows) - estop[0] < 2e-3  # the run ended in that period
+        assert max(r[0] for r in rows) - estop[0] < 2e-3
 
 
 def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: None) -> None:
@@ -516,7 +521,8 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
         [round((b[i] - a[i]) / ((b[0] - a[0]) / 1000.0), 2) for i in range(1, 5)]
         for a, b in itertools.pairwise(marks)
     ]
-    figures = {"updates, messages, samples, simulated s per s": per_s, "estop_s": latency}
+    figures = {"updates, messages, samples, simulated s per s": per_s, "estop_s": latency,
+               "load average 1, 5, 15 min": os.getloadavg()}  # fmt: skip
     (ARTIFACTS / "live-60s.json").write_text(json.dumps(figures))
     assert min(r[0] for r in per_s) >= 20.0, figures
     seqs = live["seqs"]

@@ -124,7 +124,11 @@ class DeviceClock:
         self.device = device
         self.pace = pace
         self.stall_s = float(stall_s)
-        self._wall = Clock()
+        # Pacing a simulated device only keeps its time level with the wall for a live display;
+        # the control runs on the device's time, exact whatever the wall does.  So the wait
+        # sleeps without the spin (which cost a third of a core at 1 kHz and starved the
+        # browser beside it); a late wake-up is made up on the next period's deadline.
+        self._wall = Clock(spin_s=0.0)
         self._origin: tuple[float, float] | None = None  # (simulated, wall) of the first wait
 
     def now(self) -> float:

@@ -27,7 +27,11 @@ function say(text) { // a passing message: it goes after 15 s (the state and the
   const m = $("message"); m.textContent = text || ""; show("message", !!text);
   clearTimeout(sayTimer); if (text) sayTimer = setTimeout(() => show("message", false), 15000);
 }
-function banner(text) { const f = $("fault"); f.textContent = text || ""; show("fault", !!text); }
+// Text and attributes are written only when they change: a write of the same text still
+// replaces the node and costs the browser a layout and a repaint on every live message.
+function setText(el, text) { if (el.textContent !== text) el.textContent = text; }
+function setAttr(el, name, value) { if (el.getAttribute(name) !== value) el.setAttribute(name, value); }
+function banner(text) { setText($("fault"), text || ""); show("fault", !!text); }
 const isPhysio = () => me && me.role === "physiotherapist";
 const fmt = (v, d = 1) => (Number.isFinite(v) ? v.toFixed(d).replace(/^-(0\.?0*)$/, "$1") : "—");
 const fmtDeg = (rad) => `${fmt(rad * DEG)}°`;
@@ -396,7 +400,7 @@ function render() {
   const s = live.state, starting = startInFlight && (s === "idle" || s === "ended");
   const shown = starting ? "starting" : s;
   const box = $("session-state");
-  box.dataset.state = shown; box.dataset.outcome = live.outcome || "";
+  setAttr(box, "data-state", shown); setAttr(box, "data-outcome", live.outcome || "");
   const last = buffer[buffer.length - 1];
   const p = patients.find((x) => x.id === live.patient_id);
   let label, detail = "";
@@ -414,18 +418,18 @@ function render() {
   } else {
     label = shown === "ended" ? (PATIENT_OUTCOME[live.outcome] || "Finished.") : PATIENT_WORDS[shown] || "";
   }
-  $("state-label").textContent = label;
-  $("state-detail").textContent = detail;
+  setText($("state-label"), label);
+  setText($("state-detail"), detail);
   if (isPhysio()) {
     const busy = startInFlight || ["starting", "running", "paused", "stopping"].includes(s);
     $("start").disabled = busy;
-    $("start").textContent = starting || s === "starting" ? "Starting…" : "Start";
+    setText($("start"), starting || s === "starting" ? "Starting…" : "Start");
     $("pause").disabled = s !== "running";
     $("resume").disabled = s !== "paused";
     $("stop").disabled = !["starting", "running", "paused"].includes(s);
     banner(faultText());
   } else {
-    $("patient-status").textContent = label;
+    setText($("patient-status"), label);
     if (s === "ended") drawPatient(buffer[buffer.length - 1]);
   }
 }
@@ -471,7 +475,7 @@ function plotOpts(el, yLabel, ser) {
     ],
     series: [{ label: "t (s)", value: (u, v) => (v == null ? "—" : v.toFixed(2)) }, ...ser],
     legend: { show: true, live: false },
-    cursor: { drag: { x: false, y: false } },
+    cursor: { show: false },
   };
 }
 
@@ -590,13 +594,13 @@ function captions(x, lim) {
     volt: `Motor voltage ${at}: ${per((i) => x.voltage_v[i], " V", 2)}`,
   };
   if (x.gains && x.gains.length) texts.gains = `Adaptive gains ${at}: ${x.gains.map((g) => g.toPrecision(3)).join(", ")}`;
-  for (const [k, v] of Object.entries(texts)) { $(`cap-${k}`).textContent = v; $(`plot-${k}`).setAttribute("aria-label", v); }
+  for (const [k, v] of Object.entries(texts)) { setText($(`cap-${k}`), v); setAttr($(`plot-${k}`), "aria-label", v); }
 }
 
 function drawPatient(last) {
   if (!last) return;
-  $("strides").textContent = last.strides;
-  $("time-left").textContent = live.state === "ended" ? "—" : fmt(last.time_left_s, 0);
+  setText($("strides"), String(last.strides));
+  setText($("time-left"), live.state === "ended" ? "—" : fmt(last.time_left_s, 0));
   const c = $("stick"), g = c.getContext("2d");
   g.clearRect(0, 0, c.width, c.height);
   const hipX = 150, hipY = 50, L = 115;
@@ -606,7 +610,7 @@ function drawPatient(last) {
     g.strokeStyle = colour; g.lineWidth = 10; g.lineCap = "round"; g.beginPath();
     g.moveTo(hipX, hipY); g.lineTo(kx, ky); g.lineTo(ax, ay); g.stroke();
   }
-  c.setAttribute("aria-label", `Your legs: ${last.strides} strides done, ${fmt(last.time_left_s, 0)} seconds left`);
+  setAttr(c, "aria-label", `Your legs: ${last.strides} strides done, ${fmt(last.time_left_s, 0)} seconds left`);
 }
 
 // -------------------------------------------------------- summary, history
