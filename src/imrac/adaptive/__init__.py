@@ -1,29 +1,8 @@
 """Adaptive controllers: MIT-rule MRAC / IMRAC of the 2019 (PID) and 2023 (PD) papers."""
 
-from ._analysis import FrozenGainAnalysis, frozen_gain_analysis
-from ._mit import MITPD2023, MITPID2019, AdaptiveOptions, MITState
-from ._reference import (
-    AdaptiveError,
-    DiscreteFilter,
-    FilterState,
-    ReferenceModel,
-    as_reference_model,
-    reference_model_2019,
-    reference_model_2023,
-)
+from . import _analysis, _mit, _reference
+from ._analysis import *  # noqa: F403
+from ._mit import *  # noqa: F403
+from ._reference import *  # noqa: F403
 
-__all__ = [
-    "MITPD2023",
-    "MITPID2019",
-    "AdaptiveError",
-    "AdaptiveOptions",
-    "DiscreteFilter",
-    "FilterState",
-    "FrozenGainAnalysis",
-    "MITState",
-    "ReferenceModel",
-    "as_reference_model",
-    "frozen_gain_analysis",
-    "reference_model_2019",
-    "reference_model_2023",
-]
+__all__ = [*_analysis.__all__, *_mit.__all__, *_reference.__all__]

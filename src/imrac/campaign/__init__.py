@@ -1,15 +1,7 @@
 """Robustness campaigns: Monte Carlo over perturbed plants, chunked, on a process pool or Dask."""
 
-from ._core import DISTRIBUTIONS, CampaignError, CampaignSpec, run_chunk, summarise
-from ._run import CampaignResult, run_campaign, summary_markdown
+from . import _core, _run
+from ._core import *  # noqa: F403
+from ._run import *  # noqa: F403
 
-__all__ = [
-    "DISTRIBUTIONS",
-    "CampaignError",
-    "CampaignResult",
-    "CampaignSpec",
-    "run_campaign",
-    "run_chunk",
-    "summarise",
-    "summary_markdown",
-]
+__all__ = [*_core.__all__, *_run.__all__]

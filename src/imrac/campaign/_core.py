@@ -33,18 +33,7 @@ from ..trajectories import gait_reference
 
 FloatArray = NDArray[np.float64]
 
-__all__ = [
-    "DISTRIBUTIONS",
-    "PHYSICAL",
-    "TARGETS",
-    "CampaignError",
-    "CampaignSpec",
-    "chunk_seed",
-    "perturbation_factors",
-    "perturbed_legs",
-    "run_chunk",
-    "summarise",
-]
+__all__ = ["DISTRIBUTIONS", "CampaignError", "CampaignSpec", "run_chunk", "summarise"]
 
 DISTRIBUTIONS: tuple[str, ...] = ("loguniform", "normal")
 TARGETS: tuple[str, ...] = ("coefficients", "physical")

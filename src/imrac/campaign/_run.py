@@ -27,7 +27,7 @@ from .._outputs import atomic_output, atomic_write_text
 from ..metrics import json_value
 from ._core import CampaignError, CampaignSpec, chunk_seed, run_chunk, summarise
 
-__all__ = ["CampaignResult", "run_campaign"]
+__all__ = ["CampaignResult", "run_campaign", "summary_markdown"]
 
 
 @dataclass

@@ -1,24 +1,16 @@
 """Step and tracking metrics (pure numerics)."""
 
-from ._horizons import ae_horizons, first_reach_time, itae_horizon
-from ._json import dataclass_to_dict, json_value
-from ._running import RunningPercentiles, RunningTracking
-from ._step import IntegralCriteria, StepInfo, integral_criteria, step_info, trapezoid_weights
-from ._tracking import TrackingMetrics, tracking_metrics
+from . import _horizons, _json, _running, _step, _tracking
+from ._horizons import *  # noqa: F403
+from ._json import *  # noqa: F403
+from ._running import *  # noqa: F403
+from ._step import *  # noqa: F403
+from ._tracking import *  # noqa: F403
 
 __all__ = [
-    "IntegralCriteria",
-    "RunningPercentiles",
-    "RunningTracking",
-    "StepInfo",
-    "TrackingMetrics",
-    "ae_horizons",
-    "dataclass_to_dict",
-    "first_reach_time",
-    "integral_criteria",
-    "itae_horizon",
-    "json_value",
-    "step_info",
-    "tracking_metrics",
-    "trapezoid_weights",
+    *_horizons.__all__,
+    *_json.__all__,
+    *_running.__all__,
+    *_step.__all__,
+    *_tracking.__all__,
 ]

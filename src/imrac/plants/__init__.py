@@ -1,76 +1,10 @@
 """Joint models: presets, physical parameterisation, nonlinear leg, actuator and sensor chain."""
 
-from ._batch import PlantBatch, as_plant_batch
-from ._chain import ActuatorChain, SensorChain, SensorState, pwm_to_voltage, voltage_to_pwm
-from ._joint import (
-    COEFFICIENT_RANGE,
-    PRESET_SOURCES,
-    PRESETS,
-    JointModel,
-    PlantError,
-    as_joint_model,
-    get_preset,
-    preset_family,
-)
-from ._leg import (
-    PHYSICAL_PARAMETERS,
-    RK4_STEP_RATE,
-    Exoskeleton,
-    ExoskeletonStepper,
-    LegModel,
-    LegParams,
-    LegStepper,
-    LockMode,
-    body_models,
-    scale_leg,
-    virtual_leg,
-)
-from ._physical import (
-    JointName,
-    LinkParams,
-    MotorParams,
-    default_links,
-    joint_model_from_physical,
-    physical_from_joint_model,
-    rom_link_terms,
-    torque_channel,
-    wearer_links,
-)
+from . import _batch, _chain, _joint, _leg, _physical
+from ._batch import *  # noqa: F403
+from ._chain import *  # noqa: F403
+from ._joint import *  # noqa: F403
+from ._leg import *  # noqa: F403
+from ._physical import *  # noqa: F403
 
-__all__ = [
-    "COEFFICIENT_RANGE",
-    "PHYSICAL_PARAMETERS",
-    "PRESETS",
-    "PRESET_SOURCES",
-    "RK4_STEP_RATE",
-    "ActuatorChain",
-    "Exoskeleton",
-    "ExoskeletonStepper",
-    "JointModel",
-    "JointName",
-    "LegModel",
-    "LegParams",
-    "LegStepper",
-    "LinkParams",
-    "LockMode",
-    "MotorParams",
-    "PlantBatch",
-    "PlantError",
-    "SensorChain",
-    "SensorState",
-    "as_joint_model",
-    "as_plant_batch",
-    "body_models",
-    "default_links",
-    "get_preset",
-    "joint_model_from_physical",
-    "physical_from_joint_model",
-    "preset_family",
-    "pwm_to_voltage",
-    "rom_link_terms",
-    "scale_leg",
-    "torque_channel",
-    "virtual_leg",
-    "voltage_to_pwm",
-    "wearer_links",
-]
+__all__ = [*_batch.__all__, *_chain.__all__, *_joint.__all__, *_leg.__all__, *_physical.__all__]

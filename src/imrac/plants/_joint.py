@@ -26,8 +26,6 @@ __all__ = [
     "PlantError",
     "as_joint_model",
     "get_preset",
-    "is_num_den_pair",
-    "joint_state_space",
     "preset_family",
 ]
 

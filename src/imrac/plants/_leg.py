@@ -49,6 +49,7 @@ from ._physical import (
 
 __all__ = [
     "PHYSICAL_PARAMETERS",
+    "RK4_STEP_RATE",
     "Exoskeleton",
     "ExoskeletonStepper",
     "LegModel",

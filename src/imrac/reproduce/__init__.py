@@ -34,31 +34,9 @@ Where each part is:
 * ``_report`` — the table model, formatting and ``report.md``; ``_run`` — :func:`reproduce`.
 """
 
-from ._report import check_output_dir, main_summary
-from ._run import reproduce
-from ._settings import (
-    AGREES,
-    CANNOT,
-    DIFFERS,
-    EXPERIMENT_DURATION_S,
-    HOLDS,
-    NOT_HOLD,
-    PAPERS,
-    SATURATED_PSO,
-    ReproduceError,
-)
+from . import _report, _run, _settings
+from ._report import *  # noqa: F403
+from ._run import *  # noqa: F403
+from ._settings import *  # noqa: F403
 
-__all__ = [
-    "AGREES",
-    "CANNOT",
-    "DIFFERS",
-    "EXPERIMENT_DURATION_S",
-    "HOLDS",
-    "NOT_HOLD",
-    "PAPERS",
-    "SATURATED_PSO",
-    "ReproduceError",
-    "check_output_dir",
-    "main_summary",
-    "reproduce",
-]
+__all__ = [*_report.__all__, *_run.__all__, *_settings.__all__]

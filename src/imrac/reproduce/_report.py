@@ -19,22 +19,7 @@ from .._outputs import check_output_dir as _check_output_dir
 from ..sim import StepResponse
 from ._settings import AGREES, DIFFERS, NOT_PRINTED, ReproduceError
 
-__all__ = [
-    "Figure",
-    "Part",
-    "Table",
-    "check_output_dir",
-    "compare",
-    "fmt",
-    "gain_text",
-    "main_summary",
-    "pct_plain",
-    "rel_diff",
-    "render_report",
-    "step_panels_figure",
-    "subset",
-    "write_atomic",
-]
+__all__ = ["check_output_dir", "main_summary"]
 
 
 def rel_diff(paper: float | None, ours: float | None) -> float | None:

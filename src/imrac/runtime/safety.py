@@ -34,7 +34,16 @@ from ..trajectories import DEFAULT_RANGE_OF_MOTION, RangeOfMotion
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["SAFETY_RANGES", "Fault", "SafetyConfig", "SafetyDecision", "SafetyError", "SafetyLayer"]
+__all__ = [
+    "SAFETY_RANGES",
+    "Fault",
+    "SafetyConfig",
+    "SafetyDecision",
+    "SafetyError",
+    "SafetyEvent",
+    "SafetyLayer",
+    "Warning_",
+]
 
 
 class SafetyError(InputError):

@@ -1,47 +1,16 @@
 """The one simulation engine: exact continuous closed loop (view a) and sampled loop (view b)."""
 
-from ._closed_loop import (
-    CRITERIA,
-    ClosedLoop,
-    SimulationError,
-    closed_loop,
-    sample_times,
-    step_costs,
-)
-from ._open_loop import simulate_open_loop
-from ._sampled import LinearJoints, LoopRecord, PlantStepper, ZOHPlant, simulate_loop
-from ._stats import TrackingStats, leg_tracking_stats, tracking_stats
-from ._step import (
-    MAX_PROBED_DELAY,
-    SampledMargins,
-    StepResponse,
-    sampled_loop_margins,
-    sampled_loop_poles,
-    sampled_loop_radius,
-    step_response,
-)
+from . import _closed_loop, _open_loop, _sampled, _stats, _step
+from ._closed_loop import *  # noqa: F403
+from ._open_loop import *  # noqa: F403
+from ._sampled import *  # noqa: F403
+from ._stats import *  # noqa: F403
+from ._step import *  # noqa: F403
 
 __all__ = [
-    "CRITERIA",
-    "MAX_PROBED_DELAY",
-    "ClosedLoop",
-    "LinearJoints",
-    "LoopRecord",
-    "PlantStepper",
-    "SampledMargins",
-    "SimulationError",
-    "StepResponse",
-    "TrackingStats",
-    "ZOHPlant",
-    "closed_loop",
-    "leg_tracking_stats",
-    "sample_times",
-    "sampled_loop_margins",
-    "sampled_loop_poles",
-    "sampled_loop_radius",
-    "simulate_loop",
-    "simulate_open_loop",
-    "step_costs",
-    "step_response",
-    "tracking_stats",
+    *_closed_loop.__all__,
+    *_open_loop.__all__,
+    *_sampled.__all__,
+    *_stats.__all__,
+    *_step.__all__,
 ]

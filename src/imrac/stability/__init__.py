@@ -1,21 +1,9 @@
 """Closed-loop poles, Routh-Hurwitz, gain and phase margins (pure numerics)."""
 
-from ._lyapunov import LyapunovResult, companion_matrix, lyapunov
-from ._margins import Margins, UltimateGain, stability_margins, ultimate_gain
-from ._poles import is_stable, poles
-from ._routh import RouthResult, routh_array, routh_hurwitz
+from . import _lyapunov, _margins, _poles, _routh
+from ._lyapunov import *  # noqa: F403
+from ._margins import *  # noqa: F403
+from ._poles import *  # noqa: F403
+from ._routh import *  # noqa: F403
 
-__all__ = [
-    "LyapunovResult",
-    "Margins",
-    "RouthResult",
-    "UltimateGain",
-    "companion_matrix",
-    "is_stable",
-    "lyapunov",
-    "poles",
-    "routh_array",
-    "routh_hurwitz",
-    "stability_margins",
-    "ultimate_gain",
-]
+__all__ = [*_lyapunov.__all__, *_margins.__all__, *_poles.__all__, *_routh.__all__]

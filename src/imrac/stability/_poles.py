@@ -9,7 +9,7 @@ FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 BoolArray = NDArray[np.bool_]
 
-__all__ = ["companion", "is_stable", "poles"]
+__all__ = ["is_stable", "poles"]
 
 
 def _as_poly_batch(den: ArrayLike, name: str = "den") -> tuple[FloatArray, bool]:

@@ -16,39 +16,10 @@ Examples
 ((20000, 2), 0.001)
 """
 
-from ._csv import MAX_CSV_BYTES, MAX_CSV_ROWS, load_trajectory_csv, read_trajectory_text
-from ._gait import (
-    GAIT_DATA_SOURCE,
-    MAX_AMPLITUDE,
-    SPEED_CLASSES,
-    NormativeGait,
-    gait_reference,
-    normative_gait,
-)
-from ._sine import sine_reference
-from ._trajectory import (
-    DEFAULT_RANGE_OF_MOTION,
-    RangeOfMotion,
-    Trajectory,
-    TrajectoryError,
-    check_range_of_motion,
-)
+from . import _csv, _gait, _sine, _trajectory
+from ._csv import *  # noqa: F403
+from ._gait import *  # noqa: F403
+from ._sine import *  # noqa: F403
+from ._trajectory import *  # noqa: F403
 
-__all__ = [
-    "DEFAULT_RANGE_OF_MOTION",
-    "GAIT_DATA_SOURCE",
-    "MAX_AMPLITUDE",
-    "MAX_CSV_BYTES",
-    "MAX_CSV_ROWS",
-    "SPEED_CLASSES",
-    "NormativeGait",
-    "RangeOfMotion",
-    "Trajectory",
-    "TrajectoryError",
-    "check_range_of_motion",
-    "gait_reference",
-    "load_trajectory_csv",
-    "normative_gait",
-    "read_trajectory_text",
-    "sine_reference",
-]
+__all__ = [*_csv.__all__, *_gait.__all__, *_sine.__all__, *_trajectory.__all__]

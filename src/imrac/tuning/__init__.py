@@ -1,41 +1,9 @@
 """Controller tuning: Ziegler-Nichols (search and relay), GA, PSO and differential evolution."""
 
-from ._objective import Bounds, StepObjective, TuningError, default_bounds
-from ._optimise import GAOptions, OptimResult, PSOOptions, differential_evolution, ga, pso
-from ._tune import METHODS, TuningResult, tune
-from ._zn import (
-    Oscillation,
-    RelayController,
-    RelayResult,
-    UltimateSearchResult,
-    measure_oscillation,
-    relay_autotune,
-    ultimate_gain_search,
-    zn_pd_gains,
-    zn_pid_gains,
-)
+from . import _objective, _optimise, _tune, _zn
+from ._objective import *  # noqa: F403
+from ._optimise import *  # noqa: F403
+from ._tune import *  # noqa: F403
+from ._zn import *  # noqa: F403
 
-__all__ = [
-    "METHODS",
-    "Bounds",
-    "GAOptions",
-    "OptimResult",
-    "Oscillation",
-    "PSOOptions",
-    "RelayController",
-    "RelayResult",
-    "StepObjective",
-    "TuningError",
-    "TuningResult",
-    "UltimateSearchResult",
-    "default_bounds",
-    "differential_evolution",
-    "ga",
-    "measure_oscillation",
-    "pso",
-    "relay_autotune",
-    "tune",
-    "ultimate_gain_search",
-    "zn_pd_gains",
-    "zn_pid_gains",
-]
+__all__ = [*_objective.__all__, *_optimise.__all__, *_tune.__all__, *_zn.__all__]

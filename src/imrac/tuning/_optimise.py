@@ -17,17 +17,7 @@ from ._objective import Bounds, TuningError
 FloatArray = NDArray[np.float64]
 Objective = Callable[[FloatArray], FloatArray]
 
-__all__ = [
-    "MAX_EVALUATIONS",
-    "MAX_ITERATIONS",
-    "MAX_POPULATION",
-    "GAOptions",
-    "OptimResult",
-    "PSOOptions",
-    "differential_evolution",
-    "ga",
-    "pso",
-]
+__all__ = ["GAOptions", "OptimResult", "PSOOptions", "differential_evolution", "ga", "pso"]
 
 # Search sizes: the papers use 30-40 candidates and 150-400 iterations.  The caps keep a
 # typing error (--population 1e8) from running for days or exhausting memory; a real search
