@@ -44,22 +44,27 @@ def test_every_imrac_exception_has_the_common_base() -> None:
         assert issubclass(cls, InputError) != issubclass(cls, DeviceError), name
 
 
-def test_the_usage_errors_of_the_commands_are_one_class() -> None:
-    from imrac import (
-        cli_args,
-        cli_campaign,
-        cli_design,
-        cli_experiment,
-        cli_identify,
-        cli_runtime,
-        cli_web,
-    )
+def test_the_command_line_has_one_usage_error() -> None:
+    import importlib
+    import inspect
+    import pkgutil
 
-    names = [cli_campaign.CampaignUsageError, cli_design.DesignUsageError,
-             cli_experiment.ExperimentUsageError, cli_identify.IdentifyUsageError,
-             cli_runtime.RuntimeUsageError, cli_web.WebUsageError]  # fmt: skip
-    assert all(n is cli_args.UsageError for n in names)
-    assert issubclass(cli_args.UsageError, InputError)
+    import imrac.cli
+
+    errors = set()
+    for info in pkgutil.iter_modules(imrac.cli.__path__):
+        if info.name == "__main__":
+            continue  # running it runs the command line
+        module = importlib.import_module(f"imrac.cli.{info.name}")
+        for _name, obj in vars(module).items():
+            if (
+                inspect.isclass(obj)
+                and issubclass(obj, Exception)
+                and obj.__module__.startswith("imrac.cli")
+            ):
+                errors.add(obj)
+    assert errors == {imrac.cli.UsageError}
+    assert issubclass(imrac.cli.UsageError, InputError)
 
 
 @pytest.mark.parametrize(
@@ -74,25 +79,25 @@ def test_the_usage_errors_of_the_commands_are_one_class() -> None:
 def test_the_cli_maps_the_branches_to_their_exit_status(
     raised: object, status: int, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from imrac.cli import _run
+    from imrac.cli import run
 
     exc = raised()  # type: ignore[operator]
 
     def command(_args: argparse.Namespace) -> int:
         raise exc
 
-    assert _run(argparse.Namespace(func=command)) == status
+    assert run(argparse.Namespace(func=command)) == status
     assert capsys.readouterr().err == f"imrac: error: {exc}\n"
 
 
 def test_an_error_that_is_not_imracs_is_not_hidden() -> None:
-    from imrac.cli import _run
+    from imrac.cli import run
 
     def command(_args: argparse.Namespace) -> int:
         raise KeyError("a bug")
 
     with pytest.raises(KeyError):
-        _run(argparse.Namespace(func=command))
+        run(argparse.Namespace(func=command))
 
 
 @pytest.mark.parametrize(

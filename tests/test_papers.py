@@ -10,8 +10,8 @@ import pytest
 
 from imrac import papers
 from imrac.experiments import PAPER_INITIAL_GAINS
+from imrac.papers import PAPER_GAINS, paper_gains
 from imrac.plants import PRESET_SOURCES, PRESETS
-from imrac.tuning._paper import PAPER_GAINS, paper_gains
 
 TABLES = [
     papers.TABLE1_2019,

@@ -268,12 +268,12 @@ def test_a_cache_that_cannot_be_written_is_one_line_not_a_traceback(
     # (numba's, the design cache), the command says which file, in one line.
     import argparse
 
-    from imrac.cli import EXIT_USAGE, _run
+    from imrac.cli import EXIT_USAGE, run
 
     def command(_args: argparse.Namespace) -> int:
         raise OSError(code, os.strerror(code), "/cache/index.nbi")
 
-    assert _run(argparse.Namespace(func=command)) == EXIT_USAGE
+    assert run(argparse.Namespace(func=command)) == EXIT_USAGE
     err = capsys.readouterr().err
     assert err == f"imrac: error: cannot write /cache/index.nbi: {os.strerror(code)}\n"
 
@@ -282,4 +282,4 @@ def test_a_cache_that_cannot_be_written_is_one_line_not_a_traceback(
         raise OSError(errno.EIO, "I/O error")
 
     with pytest.raises(OSError, match="I/O error"):
-        _run(argparse.Namespace(func=other))
+        run(argparse.Namespace(func=other))

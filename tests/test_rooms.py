@@ -115,17 +115,11 @@ def test_a_result_plots_itself_through_plotting() -> None:
         close_figure(fig)
 
 
-# The CLI modules still reach into private modules; they are being rebuilt as a package
-# (issue 17: imrac/cli/), which will take them off the list (imrac/reproduce/ is done).
-PENDING = {"imrac.cli", "imrac.cli_campaign", "imrac.cli_design", "imrac.cli_experiment",
-           "imrac.cli_identify", "imrac.cli_runtime", "imrac.cli_web"}  # fmt: skip
-
-
 def test_adapters_use_the_other_packages_public_faces() -> None:
     checked, wrong = 0, []
     for path, module, package in _modules():
         room = _room(module)
-        if not room.startswith("adapter") or module in PENDING:
+        if not room.startswith("adapter"):
             continue
         for target, line, _func in _imports(path, package):
             parts = target.split(".")
@@ -135,4 +129,19 @@ def test_adapters_use_the_other_packages_public_faces() -> None:
             if any(p.startswith("_") for p in parts[2:]):
                 wrong.append(f"{module}:{line} imports {target}")
     assert checked > 15
+    assert wrong == [], "\n".join(wrong)
+
+
+def test_no_command_module_imports_another() -> None:
+    """``imrac.cli``: each command module imports ``_common`` and nothing else of the CLI
+    (``_main`` builds the parser from them all)."""
+    cli = ROOT / "cli"
+    commands = [p for p in sorted(cli.glob("_*.py"))
+                if not p.stem.startswith("__") and p.stem not in ("_common", "_main")]  # fmt: skip
+    assert len(commands) >= 7
+    wrong = []
+    for path in commands:
+        for target, line, _func in _imports(path, "imrac.cli"):
+            if target.startswith("imrac.cli") and target not in ("imrac.cli._common",):
+                wrong.append(f"imrac.cli.{path.stem}:{line} imports {target}")
     assert wrong == [], "\n".join(wrong)

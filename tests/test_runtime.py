@@ -365,7 +365,7 @@ def test_default_run_walks_a_minute_where_the_plain_mit_rule_faults() -> None:
     # `imrac run` uses the robust MIT rule unless --plain-mit: on the quantised 1 kHz loop the
     # plain rule lets Λ drift until the derivative term chatters (docs/adaptive.md).
     from imrac.cli import build_parser
-    from imrac.cli_runtime import _build_run
+    from imrac.cli._runtime import _build_run
 
     def plan(*extra: str) -> dict[str, Any]:
         args = build_parser().parse_args(

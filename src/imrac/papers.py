@@ -30,6 +30,7 @@ __all__ = [
     "CONVERGENCE_ITERATIONS_2023",
     "FINAL_OBJECTIVE_2023",
     "HIP_RMS_REDUCTION_2023",
+    "PAPER_GAINS",
     "SRC_2019",
     "SRC_2023",
     "TABLE1_2019",
@@ -44,6 +45,7 @@ __all__ = [
     "PrintedNumber",
     "PrintedTable",
     "Source",
+    "paper_gains",
 ]
 
 SRC_2019 = "Amiri, Ramli, Ibrahim, IEEE Access 7 (2019)"
@@ -200,3 +202,32 @@ HIP_RMS_REDUCTION_2023: PrintedTable[str, float] = PrintedTable(
 )
 # §6: "He is asked to walk forward for 78 s" (2019 prints no duration).
 WALK_DURATION_2023 = PrintedNumber(78.0, Source(SRC_2023, "text on Fig 7", "§6"))
+
+
+# preset -> [(controller, source, gains)], exactly as printed (typed in once, above).
+PAPER_GAINS: Mapping[str, list[tuple[str, str, dict[str, float]]]] = {
+    "amiri2019:hip": [("pid", "2019 Table 2 (Z-N)", dict(TABLE2_2019["hip"]))],
+    "amiri2019:knee": [("pid", "2019 Table 2 (Z-N)", dict(TABLE2_2019["knee"]))],
+    "amiri2023:hip": [
+        ("pd", "2023 Table 3 (GA)", dict(TABLE3_2023["hip"])),
+        ("pd", "2023 Table 4 (PSO)", dict(TABLE4_2023["hip"])),
+    ],
+    "amiri2023:knee": [
+        ("pd", "2023 Table 3 (GA)", dict(TABLE3_2023["knee"])),
+        ("pd", "2023 Table 4 (PSO)", dict(TABLE4_2023["knee"])),
+    ],
+}
+
+
+def paper_gains(preset: str, source_contains: str) -> dict[str, float]:
+    """The printed gains of ``preset`` whose source mentions ``source_contains``.
+
+    Examples
+    --------
+    >>> paper_gains("amiri2023:hip", "PSO")
+    {'K': 5.3422, 'Lambda': 19.9215}
+    """
+    for _, source, gains in PAPER_GAINS[preset]:
+        if source_contains in source:
+            return dict(gains)
+    raise KeyError(f"no printed gains for {preset} from {source_contains!r}")

@@ -11,6 +11,7 @@ from ._design import (
     fixed_gains,
 )
 from ._gait import (
+    ADAPTIVE,
     CONTROLLERS,
     DEFAULT_RATES,
     JOINTS,
@@ -31,6 +32,7 @@ from ._plan import Exercise, SessionPlan, exercise_references, plan_session
 from ._spec import LAWS, SPEC_VERSION, ControllerSpec, JointSpec, SpecError, models_digest
 
 __all__ = [
+    "ADAPTIVE",
     "CONTROLLERS",
     "DEFAULT_RATES",
     "DESIGN_METHODS",

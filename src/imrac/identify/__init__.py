@@ -15,7 +15,7 @@ from ._estimate import (
     fit_percent,
     identify,
 )
-from ._excite import EXCITATION_SIGNALS, excitation_signal
+from ._excite import EXCITATION_SIGNALS, ExcitationPlayer, excitation_signal
 from ._model import MAX_ORDER, ModelStructure
 
 __all__ = [
@@ -24,6 +24,7 @@ __all__ = [
     "MAX_CSV_BYTES",
     "MAX_ORDER",
     "MAX_SAMPLES",
+    "ExcitationPlayer",
     "IdentificationData",
     "IdentificationError",
     "IdentificationResult",

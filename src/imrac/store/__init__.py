@@ -4,6 +4,7 @@ The runtime writes it (:class:`SessionRecorder`); the clinician interface and
 ``imrac sessions`` / ``imrac export`` read it.
 """
 
+from ._designs import cached_design, design_cache_dir
 from ._export import (
     OUTCOMES,
     export_session,
@@ -23,6 +24,8 @@ __all__ = [
     "SessionWriter",
     "StoreError",
     "append_event",
+    "cached_design",
+    "design_cache_dir",
     "engine_for",
     "export_session",
     "list_sessions",

@@ -906,12 +906,12 @@ def _session_settings(body: SessionIn, p: Patient, rate_hz: float,
         # The designed IMRAC for the family's models at this rate and amplitude, from the
         # design cache (designed once, here, not in the loop process): the loop process gets
         # the controller file's content, so it starts as fast as for any other controller.
-        from ..cli_design import cached_design
         from ..experiments import GaitExperiment, design_settings
+        from ..store import cached_design
 
         cfg = GaitExperiment(family=body.family, dt=1.0 / rate_hz, stride_s=body.stride_s,
                              amplitude=body.amplitude_pct / 100.0)  # fmt: skip
-        spec = cached_design(cfg.joint_models(), design_settings(cfg), quiet=True)
+        spec = cached_design(cfg.joint_models(), design_settings(cfg))
         settings["controller_spec"] = spec.to_dict()
     try:
         build_plan(settings)

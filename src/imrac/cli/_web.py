@@ -16,17 +16,14 @@ from typing import TYPE_CHECKING, Any, TypeVar
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
 
-    from .web._models import User
+    from ..web import User
 
-from .cli_args import UsageError, record_id
+from ._common import UsageError, record_id
 
-__all__ = ["WebUsageError", "add_web_parsers"]
+__all__ = ["add_web_parsers"]
 
 MIN_PASSWORD = 10
 MAX_PASSWORD = 1024
-
-
-WebUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 T = TypeVar("T")
@@ -37,23 +34,23 @@ def _db_arg(db: str) -> str:
     SQLite a file that is a database or can become one (a binary or text file is not)."""
     shown = repr(db) if len(db) <= 120 else repr(db[:117] + "...")
     if "://" in db and not db.startswith(("sqlite:///", "postgresql", "postgres")):
-        raise WebUsageError(f"--db must be sqlite:///PATH or postgresql://..., got {shown}")
+        raise UsageError(f"--db must be sqlite:///PATH or postgresql://..., got {shown}")
     if "://" in db and not db.startswith("sqlite:///"):
         return db
     path = db[len("sqlite:///") :] if db.startswith("sqlite:///") else db
     if not path:
-        raise WebUsageError("--db needs a database file, got ''")
-    from ._outputs import OutputError, check_output_file
+        raise UsageError("--db needs a database file, got ''")
+    from .._outputs import OutputError, check_output_file
 
     try:
         check_output_file(path, "--db")
     except OutputError as exc:
-        raise WebUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     p = Path(path)
     if p.is_file() and p.stat().st_size > 0:
         with p.open("rb") as fh:
             if fh.read(16) != b"SQLite format 3\x00":
-                raise WebUsageError(f"--db {shown} is not an SQLite database")
+                raise UsageError(f"--db {shown} is not an SQLite database")
     return db
 
 
@@ -75,15 +72,15 @@ def _created_on_error(db: str) -> Iterator[None]:
         raise
 
 
-def _store_error(db: str, exc: Exception) -> WebUsageError:
-    from .store import StoreError
+def _store_error(db: str, exc: Exception) -> UsageError:
+    from ..store import StoreError
 
     if isinstance(exc, StoreError):
-        return WebUsageError(str(exc))
+        return UsageError(str(exc))
     first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     if first.startswith("(") and ") " in first:
         first = first.split(") ", 1)[1]
-    return WebUsageError(f"cannot use database {db[:120]!r}: {first[:200]}")
+    return UsageError(f"cannot use database {db[:120]!r}: {first[:200]}")
 
 
 def _devices_arg(given: list[str] | None) -> dict[str, str]:
@@ -91,8 +88,8 @@ def _devices_arg(given: list[str] | None) -> dict[str, str]:
     A serial port must be a character device that exists (a file is not a port)."""
     import stat
 
-    from .hw.device import parse_device_spec
-    from .web import DEFAULT_DEVICES, check_devices
+    from ..hw.device import parse_device_spec
+    from ..web import DEFAULT_DEVICES, check_devices
 
     if not given:
         return dict(DEFAULT_DEVICES)
@@ -100,15 +97,15 @@ def _devices_arg(given: list[str] | None) -> dict[str, str]:
     for item in given:
         name, eq, spec = item.partition("=")
         if not eq or not name or not spec:
-            raise WebUsageError(f"--device must be NAME=SPEC (e.g. left=serial:/dev/ttyACM0), "
+            raise UsageError(f"--device must be NAME=SPEC (e.g. left=serial:/dev/ttyACM0), "
                                 f"got {item[:120]!r}")  # fmt: skip
         if name in devices:
-            raise WebUsageError(f"--device {name!r} is given twice")
+            raise UsageError(f"--device {name!r} is given twice")
         devices[name] = spec
     try:
         devices = check_devices(devices)
     except ValueError as exc:
-        raise WebUsageError(f"--device: {exc}") from None
+        raise UsageError(f"--device: {exc}") from None
     for name, spec in devices.items():
         kind, opts = parse_device_spec(spec)
         if kind == "serial":
@@ -116,9 +113,9 @@ def _devices_arg(given: list[str] | None) -> dict[str, str]:
             try:
                 is_char = stat.S_ISCHR(os.stat(port).st_mode)
             except OSError as exc:
-                raise WebUsageError(f"--device {name}: {port}: {exc.strerror}") from None
+                raise UsageError(f"--device {name}: {port}: {exc.strerror}") from None
             if not is_char:
-                raise WebUsageError(f"--device {name}: {port} is not a serial port "
+                raise UsageError(f"--device {name}: {port} is not a serial port "
                                     "(not a character device)")  # fmt: skip
     return devices
 
@@ -129,20 +126,20 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         ip = ipaddress.ip_address(args.host)
     except ValueError:
         if args.host != "localhost":
-            raise WebUsageError(
+            raise UsageError(
                 f"--host must be an IP address or localhost, got {args.host!r}"
             ) from None
         ip = ipaddress.ip_address("127.0.0.1")
     if not ip.is_loopback:
         print(f"imrac serve: listening on {args.host}: reachable from the network", file=sys.stderr)
     if not 0 < args.port < 65536:
-        raise WebUsageError(f"--port must be 1..65535, got {args.port}")
+        raise UsageError(f"--port must be 1..65535, got {args.port}")
     proxies = [_proxy_arg(p) for p in args.trusted_proxy]
     tls = _tls_args(args.ssl_certfile, args.ssl_keyfile)
     devices = _devices_arg(args.device)
     import uvicorn
 
-    from .web import create_app
+    from ..web import create_app
 
     try:
         with _created_on_error(db):
@@ -152,7 +149,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
                              secure_cookies=args.secure_cookies or tls is not None)  # fmt: skip
     except Exception as exc:  # an unreachable server, a locked or corrupt file
         raise _store_error(db, exc) from None
-    from .web import prefer_cpu
+    from ..web import prefer_cpu
 
     # Before other work of this machine where the system allows it (root): under load an
     # e-stop's request is handled first (docs/web.md, "E-stop timing").
@@ -175,19 +172,19 @@ def _tls_args(certfile: str | None, keyfile: str | None) -> tuple[str, str] | No
     if certfile is None and keyfile is None:
         return None
     if certfile is None or keyfile is None:
-        raise WebUsageError("--ssl-certfile and --ssl-keyfile go together")
+        raise UsageError("--ssl-certfile and --ssl-keyfile go together")
     import ssl
 
     for flag, path in (("--ssl-certfile", certfile), ("--ssl-keyfile", keyfile)):
         if not Path(path).is_file():
-            raise WebUsageError(f"{flag} {_shown(path)} is not a file")
+            raise UsageError(f"{flag} {_shown(path)} is not a file")
     ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
     try:
         # An encrypted key is refused, never prompted for: the server runs unattended.
         ctx.load_cert_chain(certfile, keyfile, password=lambda: b"")
     except (ssl.SSLError, OSError) as exc:
         why = str(getattr(exc, "reason", None) or exc.strerror or exc)[:120]
-        raise WebUsageError(f"--ssl-certfile/--ssl-keyfile: cannot load them ({why})") from None
+        raise UsageError(f"--ssl-certfile/--ssl-keyfile: cannot load them ({why})") from None
     return certfile, keyfile
 
 
@@ -199,7 +196,7 @@ def _proxy_arg(text: str) -> str:
         return str(ipaddress.ip_address(text))
     except ValueError:
         shown = repr(text) if len(text) <= 60 else repr(text[:57] + "...")
-        raise WebUsageError(
+        raise UsageError(
             f"--trusted-proxy must be an IP address or network (e.g. 10.0.0.0/8), got {shown}"
         ) from None
 
@@ -209,15 +206,15 @@ def _read_password(args: argparse.Namespace) -> str:
         try:
             pw = sys.stdin.readline().rstrip("\n")
         except UnicodeDecodeError:
-            raise WebUsageError("the password is not valid UTF-8 text") from None
+            raise UsageError("the password is not valid UTF-8 text") from None
     else:
         pw = getpass.getpass("password: ")
         if getpass.getpass("again: ") != pw:
-            raise WebUsageError("the passwords differ")
+            raise UsageError("the passwords differ")
     if any("\udc80" <= c <= "\udcff" for c in pw):  # stdin decodes bad bytes as surrogates
-        raise WebUsageError("the password is not valid UTF-8 text")
+        raise UsageError("the password is not valid UTF-8 text")
     if len(pw) < MIN_PASSWORD:
-        raise WebUsageError(f"the password must have at least {MIN_PASSWORD} characters")
+        raise UsageError(f"the password must have at least {MIN_PASSWORD} characters")
     return pw
 
 
@@ -225,9 +222,7 @@ def _checked_password(args: argparse.Namespace) -> str:
     """The new password (a prompt or stdin), within the rules of every account."""
     pw = _read_password(args)
     if len(pw) > MAX_PASSWORD or not pw.isprintable():
-        raise WebUsageError(
-            f"the password must be {MIN_PASSWORD}-{MAX_PASSWORD} printable characters"
-        )
+        raise UsageError(f"the password must be {MIN_PASSWORD}-{MAX_PASSWORD} printable characters")
     return pw
 
 
@@ -235,17 +230,16 @@ def _cmd_user_add(args: argparse.Namespace) -> int:
     from sqlalchemy import select
     from sqlalchemy.orm import Session
 
-    from .store import engine_for
-    from .web import hash_password
-    from .web._models import Patient, User
+    from ..store import engine_for
+    from ..web import Patient, User, hash_password
 
     db = _db_arg(args.db)
     if args.role == "patient" and args.patient_id is None:
-        raise WebUsageError("a patient account needs --patient-id (their record)")
+        raise UsageError("a patient account needs --patient-id (their record)")
     if args.role == "physiotherapist" and args.patient_id is not None:
-        raise WebUsageError("--patient-id is for patient accounts")
+        raise UsageError("--patient-id is for patient accounts")
     if not args.name or len(args.name) > 100 or not args.name.isprintable():
-        raise WebUsageError("the user name must be 1-100 printable characters")
+        raise UsageError("the user name must be 1-100 printable characters")
     pw = _checked_password(args)
     try:
         with _created_on_error(db):
@@ -253,15 +247,15 @@ def _cmd_user_add(args: argparse.Namespace) -> int:
             try:
                 with Session(engine) as s:
                     if s.scalar(select(User).where(User.username == args.name)) is not None:
-                        raise WebUsageError(f"user {args.name!r} exists already")
+                        raise UsageError(f"user {args.name!r} exists already")
                     if args.patient_id is not None and s.get(Patient, args.patient_id) is None:
-                        raise WebUsageError(f"no patient {args.patient_id}")
+                        raise UsageError(f"no patient {args.patient_id}")
                     s.add(User(username=args.name, password_hash=hash_password(pw),
                                role=args.role, patient_id=args.patient_id))  # fmt: skip
                     s.commit()
             finally:
                 engine.dispose()
-    except WebUsageError:
+    except UsageError:
         raise
     except Exception as exc:  # StoreError, an unreachable server, a full disk
         raise _store_error(db, exc) from None
@@ -281,7 +275,7 @@ def _existing_db(db: str) -> str:
         return db
     path = Path(db[len("sqlite:///") :] if db.startswith("sqlite:///") else db)
     if not path.is_file() or path.stat().st_size == 0:
-        raise WebUsageError(f"--db {_shown(str(path))} is no database (`imrac user add` makes one)")
+        raise UsageError(f"--db {_shown(str(path))} is no database (`imrac user add` makes one)")
     return db
 
 
@@ -289,8 +283,8 @@ def _with_store(db: str, fn: Callable[[Session], T]) -> T:
     """``fn`` on a session of the store ``db``; a store's failure becomes one line."""
     from sqlalchemy.orm import Session
 
-    from .store import engine_for
-    from .web import _models  # noqa: F401  (the account tables, for engine_for to create)
+    from ..store import engine_for
+    from ..web import User  # noqa: F401  (importing the web package defines the account tables)
 
     try:
         engine = engine_for(db)
@@ -299,7 +293,7 @@ def _with_store(db: str, fn: Callable[[Session], T]) -> T:
                 return fn(s)
         finally:
             engine.dispose()
-    except WebUsageError:
+    except UsageError:
         raise
     except Exception as exc:  # StoreError, an unreachable server, a locked file
         raise _store_error(db, exc) from None
@@ -308,11 +302,11 @@ def _with_store(db: str, fn: Callable[[Session], T]) -> T:
 def _user(s: Session, name: str) -> User:
     from sqlalchemy import select
 
-    from .web._models import User
+    from ..web import User
 
     user = s.scalar(select(User).where(User.username == name))
     if user is None:
-        raise WebUsageError(f"no user {_shown(name)}")
+        raise UsageError(f"no user {_shown(name)}")
     return user
 
 
@@ -320,7 +314,7 @@ def _end_web_sessions(s: Session, user: User) -> int:
     """Log ``user`` out everywhere; how many logins that ended."""
     from sqlalchemy import delete, func, select
 
-    from .web._models import WebSession
+    from ..web import WebSession
 
     n = s.scalar(select(func.count()).select_from(WebSession)
                  .where(WebSession.user_id == user.id))  # fmt: skip
@@ -333,7 +327,7 @@ def _cmd_user_list(args: argparse.Namespace) -> int:
 
     from sqlalchemy import select
 
-    from .web._models import User
+    from ..web import User
 
     db = _existing_db(args.db)
 
@@ -357,7 +351,7 @@ def _cmd_user_list(args: argparse.Namespace) -> int:
 def _cmd_user_remove(args: argparse.Namespace) -> int:
     from sqlalchemy import delete, func, select
 
-    from .web._models import LoginAttempt, User
+    from ..web import LoginAttempt, User
 
     db = _existing_db(args.db)
 
@@ -367,7 +361,7 @@ def _cmd_user_remove(args: argparse.Namespace) -> int:
             physios = s.scalar(select(func.count()).select_from(User)
                                .where(User.role == "physiotherapist"))  # fmt: skip
             if physios == 1:
-                raise WebUsageError(
+                raise UsageError(
                     f"{_shown(args.name)} is the last physiotherapist: add another one first"
                 )
         ended = _end_web_sessions(s, user)
@@ -385,7 +379,7 @@ def _cmd_user_remove(args: argparse.Namespace) -> int:
 
 
 def _cmd_user_passwd(args: argparse.Namespace) -> int:
-    from .web import hash_password
+    from ..web import hash_password
 
     db = _existing_db(args.db)
     _with_store(db, lambda s: _user(s, args.name))  # before asking for a password
@@ -407,17 +401,17 @@ def _cmd_user_passwd(args: argparse.Namespace) -> int:
 
 
 def _cmd_user_link(args: argparse.Namespace) -> int:
-    from .web._models import Patient
+    from ..web import Patient
 
     db = _existing_db(args.db)
 
     def link(s: Session) -> int:
         user = _user(s, args.name)
         if user.role != "patient":
-            raise WebUsageError(f"{_shown(args.name)} is a {user.role}: only patient accounts "
+            raise UsageError(f"{_shown(args.name)} is a {user.role}: only patient accounts "
                                 "are linked")  # fmt: skip
         if s.get(Patient, args.patient_id) is None:
-            raise WebUsageError(f"no patient {args.patient_id}")
+            raise UsageError(f"no patient {args.patient_id}")
         user.patient_id = args.patient_id
         # An open page shows the old record: its login ends, the next one sees the new record.
         ended = _end_web_sessions(s, user)

@@ -1,148 +1,28 @@
-"""Command line: ``imrac plants``, ``step``, ``tune``, ``reproduce``, ``experiment``, ``run``,
-``virtual-device``, ``relay``, ``sessions``, ``export``, ``identify``, ``excite``, ``campaign``,
-``serve``, ``user add``, ``demo``.
-
-Bad input ends with one line on stderr naming what is wrong and exit status 2; nothing is
-written and nothing is simulated past the first error.
-
-Building the parser imports no numerics (numpy, scipy, numba, the web stack): each command
-imports what it runs, so ``imrac --help`` is immediate and ``imrac relay`` runs where only the
-standard library and pyserial are installed (a Raspberry Pi).
-"""
+"""``imrac plants``, ``step``, ``tune`` and ``demo``: the joint models, their step responses
+and tuning (CLI adapter)."""
 
 from __future__ import annotations
 
 import argparse
-import errno
 import json
 import math
-import sys
-import warnings
 from collections.abc import Sequence
-from pathlib import Path
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import TYPE_CHECKING, Any
 
-from ._choices import CONTROLLER_GAINS, CRITERIA, METHODS
-from ._outputs import check_output_dir, check_output_file
-from .cli_args import UsageError, number_arg, seed_arg
-from .cli_campaign import add_campaign_parser
-from .cli_design import add_design_parser
-from .cli_experiment import add_experiment_parser
-from .cli_identify import add_identify_parsers
-from .cli_runtime import add_runtime_parsers
-from .cli_web import add_web_parsers
-from .defaults import SUPPLY_V
-from .errors import DeviceError, InputError
+from .._choices import CONTROLLER_GAINS, CRITERIA, METHODS
+from .._outputs import check_output_dir, check_output_file
+from ..defaults import SUPPLY_V
+from ._common import UsageError, number_arg, parse_plant, seed_arg, shown
 
 if TYPE_CHECKING:
-    from .plants import ActuatorChain, JointModel, SensorChain
-    from .sim import StepResponse
-    from .tuning import Bounds
+    from ..plants import ActuatorChain, SensorChain
+    from ..sim import StepResponse
+    from ..tuning import Bounds
 
-EXIT_USAGE = 2
-EXIT_FAULT = 3
+__all__ = ["add_demo_parser", "add_plant_parsers", "parse_bounds"]
+
 # 10 million samples = 80 MB per response: far beyond any joint step (10 s at 1 ms is 10,001).
 MAX_SAMPLES = 10_000_000
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
-
-
-MAX_MODEL_FILE_BYTES = 1_000_000
-"""A model file is a few hundred bytes; anything beyond 1 MB is not one (and is not read)."""
-
-
-def _shown(text: str, limit: int = 80) -> str:
-    """``repr(text)``, abbreviated: an error line names the input, never thousands of chars."""
-    return repr(text) if len(text) <= limit else repr(text[: limit - 3] + "...")
-
-
-def read_small_text(path_text: str, what: str, limit: int = MAX_MODEL_FILE_BYTES) -> str:
-    """The UTF-8 text of a small regular file, reading at most ``limit + 1`` bytes.
-
-    Raises :class:`UsageError` naming ``what`` for a missing file, a folder, a device or
-    pipe (``/dev/zero`` never ends), a file over ``limit``, an empty or a non-UTF-8 file.
-    """
-    shown = _shown(path_text)
-    path = Path(path_text)
-    try:
-        if not path_text or not path.exists():
-            raise UsageError(f"cannot read {what} {shown}: no such file")
-        if path.is_dir():
-            raise UsageError(f"cannot read {what} {shown}: it is a directory")
-        if not path.is_file():
-            raise UsageError(f"cannot read {what} {shown}: not a regular file")
-        with path.open("rb") as fh:
-            data = fh.read(limit + 1)
-    except OSError as exc:
-        raise UsageError(f"cannot read {what} {shown}: {exc.strerror or exc}") from None
-    if len(data) > limit:
-        raise UsageError(f"{what} {shown} is larger than {limit:,} bytes")
-    if not data.strip():
-        raise UsageError(f"{what} {shown} is empty")
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise UsageError(f"{what} {shown} is not UTF-8 text") from None
-
-
-def load_model_file(path_text: str) -> JointModel:
-    """A third-order model saved by ``imrac identify --save`` (JSON with ``b`` and ``a``)."""
-    from .plants import JointModel, PlantError
-
-    path = Path(path_text)
-    try:
-        text = read_small_text(path_text, "model file")
-    except UsageError as exc:
-        raise PlantError(str(exc)) from None
-    shown = _shown(path.name)
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PlantError(f"model file {shown} is not JSON: {exc}") from None
-    except RecursionError:  # [[[[... nested deeper than the parser's recursion limit
-        raise PlantError(f"model file {shown} is not a model: JSON nested too deeply") from None
-    if not isinstance(doc, dict) or "b" not in doc or "a" not in doc:
-        raise PlantError(f"model file {shown} needs keys 'b' and 'a' (as imrac identify saves)")
-    a = doc["a"]
-    if not isinstance(a, list) or len(a) != 4:
-        raise PlantError(f"model file {shown}: 'a' must list the 4 coefficients a1..a4")
-    values = []
-    for x in (doc["b"], *a):
-        # bool is an int to float(); a string "1" is not a number in a JSON model.
-        if isinstance(x, bool) or not isinstance(x, int | float):
-            raise PlantError(f"model file {shown}: coefficients must be numbers")
-        try:
-            values.append(float(x))
-        except OverflowError:  # an integer with hundreds of digits
-            raise PlantError(f"model file {shown}: coefficient out of range") from None
-    b, a1, a2, a3, a4 = values
-    return JointModel(b, a1, a2, a3, a4, name=f"file:{path.name}")
-
-
-def parse_plant(text: str) -> JointModel:
-    """A preset name, five coefficients ``b,a1,a2,a3,a4``, or ``file:model.json``."""
-    from .plants import PRESETS, JointModel, PlantError, get_preset
-
-    if text in PRESETS:
-        return get_preset(text)
-    if text.startswith("file:"):
-        return load_model_file(text[len("file:") :])
-    parts = text.split(",")
-    if len(parts) == 5:
-        values = []
-        for name, raw in zip(("b", "a1", "a2", "a3", "a4"), parts, strict=True):
-            try:
-                values.append(float(raw))
-            except ValueError:
-                raise PlantError(
-                    f"plant coefficient {name} is not a number: {_shown(raw, 40)}"
-                ) from None
-        b, a1, a2, a3, a4 = values
-        return JointModel(b, a1, a2, a3, a4, name=text)
-    return get_preset(text)  # raises with the list of presets
 
 
 def _poles_list(resp: StepResponse, i: int) -> list[list[float]]:
@@ -165,8 +45,8 @@ def _step_record(resp: StepResponse, i: int = 0) -> dict[str, Any]:
 
 
 def _cmd_plants(args: argparse.Namespace) -> int:
-    from .metrics._json import json_value
-    from .plants import PRESET_SOURCES, PRESETS
+    from ..metrics import json_value
+    from ..plants import PRESET_SOURCES, PRESETS
 
     records = []
     for name, model in PRESETS.items():
@@ -190,7 +70,7 @@ def _fmt_complex(p: complex) -> str:
 
 
 def _chains(args: argparse.Namespace) -> tuple[ActuatorChain, SensorChain]:
-    from .plants import ActuatorChain, SensorChain
+    from ..plants import ActuatorChain, SensorChain
 
     v_max = None if args.no_saturation else args.v_max
     bits = None if (args.pwm_bits == 0 or v_max is None) else args.pwm_bits
@@ -206,9 +86,9 @@ def _chains(args: argparse.Namespace) -> tuple[ActuatorChain, SensorChain]:
 def _cmd_step(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .control import make_controller, parse_gains
-    from .metrics._json import json_value
-    from .sim import MAX_PROBED_DELAY, SimulationError, step_response
+    from ..control import make_controller, parse_gains
+    from ..metrics import json_value
+    from ..sim import MAX_PROBED_DELAY, SimulationError, step_response
 
     plant = parse_plant(args.plant)
     gains = parse_gains(args.gains)
@@ -255,7 +135,7 @@ def _cmd_step(args: argparse.Namespace) -> int:
         dt_s=args.dt,
     )
     if args.plot is not None:
-        from .plotting import save_figure, step_figure
+        from ..plotting import save_figure, step_figure
 
         label = f"{args.controller.lower()} {args.gains}"
         save_figure(step_figure([(rec["plant"], resp, [label])]), args.plot)
@@ -307,23 +187,23 @@ def parse_bounds(text: str, names: Sequence[str]) -> Bounds:
     """``"K=0:10,Lambda=0:25"`` -> :class:`Bounds` (every gain of the controller, once)."""
     import numpy as np
 
-    from .tuning import Bounds
+    from ..tuning import Bounds
 
     spans: dict[str, tuple[float, float]] = {}
     for item in filter(None, (p.strip() for p in text.split(","))):
         key, sep, rng = item.partition("=")
         lo_s, sep2, hi_s = rng.partition(":")
         if not sep or not sep2:
-            raise UsageError(f"--bounds item {_shown(item, 40)} is not of the form NAME=LO:HI")
+            raise UsageError(f"--bounds item {shown(item, 40)} is not of the form NAME=LO:HI")
         canon = next((n for n in names if n.lower() == key.strip().lower()), None)
         if canon is None:
-            raise UsageError(f"--bounds: {_shown(key.strip(), 40)} is not a gain of this "
+            raise UsageError(f"--bounds: {shown(key.strip(), 40)} is not a gain of this "
                              f"controller ({', '.join(names)})")  # fmt: skip
         try:
             lo, hi = float(lo_s), float(hi_s)
         except ValueError:
             raise UsageError(
-                f"--bounds for {canon}: {_shown(rng, 40)} is not LO:HI numbers"
+                f"--bounds for {canon}: {shown(rng, 40)} is not LO:HI numbers"
             ) from None
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise UsageError(f"--bounds for {canon} must be finite")
@@ -343,11 +223,11 @@ def parse_bounds(text: str, names: Sequence[str]) -> Bounds:
 def _cmd_tune(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .control import make_controller
-    from .metrics._json import json_value
-    from .plants import ActuatorChain
-    from .sim import step_response
-    from .tuning import GAOptions, PSOOptions, TuningError, tune
+    from ..control import make_controller
+    from ..metrics import json_value
+    from ..plants import ActuatorChain
+    from ..sim import step_response
+    from ..tuning import GAOptions, PSOOptions, TuningError, tune
 
     plant = parse_plant(args.plant)
     names = CONTROLLER_GAINS[args.controller]
@@ -407,7 +287,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         k: v for k, v in _step_record(resp).items() if k in ("rise_time_s", "ae", "stable")
     }
     if args.plot is not None:
-        from .plotting import save_figure, tuning_figure
+        from ..plotting import save_figure, tuning_figure
 
         save_figure(tuning_figure(result, resp), args.plot)
     if args.json:
@@ -431,10 +311,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .control import make_controller
-    from .plants import get_preset
-    from .sim import step_response
-    from .tuning._paper import PAPER_GAINS
+    from ..control import make_controller
+    from ..papers import PAPER_GAINS
+    from ..plants import get_preset
+    from ..sim import step_response
 
     out = check_output_dir(args.out, "--out")
     print("Preset joint models (coefficients as printed in the papers)\n")
@@ -458,42 +338,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             records.append(rec)
         panels.append((name, resp, labels))
     _print_step_table(records)
-    from .plotting import save_figure, step_figure
+    from ..plotting import save_figure, step_figure
 
     png = save_figure(step_figure(panels), out / "step_responses.png")
     print(f"\nwrote {png}")
     return 0
 
 
-def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from .metrics._json import json_value
-    from .reproduce import ReproduceError, main_summary, reproduce
-
-    check_output_dir(args.out, "--out")
-    try:
-        result = reproduce(args.paper, Path(args.out), seed=args.seed)
-    except ReproduceError as exc:
-        raise UsageError(str(exc)) from None
-    if args.json:
-        print(json.dumps(json_value(result), indent=2))
-    else:
-        print(main_summary(result))
-    return 0
-
-
-def _cmd_experiment(args: argparse.Namespace) -> int:
-    from .cli_experiment import run_from_args
-
-    return run_from_args(args)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The ``imrac`` argument parser."""
-    p = _Parser(
-        prog="imrac", description="imrac: joint models, tuning, adaptive control, real-time runtime"
-    )
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
+def add_plant_parsers(sub: Any) -> None:
+    """Register ``imrac plants``, ``step``, ``tune`` and ``demo``."""
     sp = sub.add_parser("plants", help="list the preset joint models with coefficients and poles")
     sp.add_argument("--json", action="store_true", help="print JSON")
     sp.set_defaults(func=_cmd_plants)
@@ -539,105 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--plot", metavar="FILE.png", help="convergence and step response as PNG")
     st.set_defaults(func=_cmd_tune)
 
-    sr = sub.add_parser("reproduce", help="recompute the papers' tables and figures: report")
-    sr.add_argument("--paper", required=True, choices=["2019", "2023", "all"])
-    sr.add_argument("--out", required=True, help="output directory (report.md, tables.json, PNGs)")
-    sr.add_argument("--seed", type=seed_arg, default=0, help="seed of every GA/PSO run")
-    sr.add_argument("--json", action="store_true", help="print tables.json content")
-    sr.set_defaults(func=_cmd_reproduce)
 
-    add_design_parser(sub)
-    add_experiment_parser(sub, _cmd_experiment)
-    add_runtime_parsers(sub)
-    add_identify_parsers(sub)
-    add_campaign_parser(sub)
-    add_web_parsers(sub)
-
+def add_demo_parser(sub: Any) -> None:
+    """Register ``imrac demo`` (listed last: the main job on embedded defaults)."""
     sd = sub.add_parser("demo", help="main job: presets, step table with the papers' gains, PNG")
     sd.add_argument("--out", default="demo-output", help="output directory for the PNG")
     sd.set_defaults(func=_cmd_demo)
-    return p
-
-
-# Commands that run for minutes to days (a control loop, a server): a warning is shown when
-# it happens, not held back to the end.
-_LIVE_COMMANDS = frozenset({"run", "virtual-device", "relay", "serve", "excite"})
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status.
-
-    Warnings raised while a command runs are shown when it ends, and only if it did not end
-    in a one-line usage error: bad input gets that line alone (a numpy RuntimeWarning about
-    an overflow caused by the bad value would only bury it).
-    """
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except UsageError as exc:
-        _say_error(str(exc))
-        return EXIT_USAGE
-    if args.command in _LIVE_COMMANDS:
-        return _run(args)
-    with warnings.catch_warnings(record=True) as caught:
-        status = _run(args)
-    if status != EXIT_USAGE:
-        for w in caught:
-            warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
-    return status
-
-
-MAX_ERROR_CHARS = 280
-"""An error line is read at a glance: longer messages are cut (the start names the input)."""
-
-
-def _say_error(message: str) -> None:
-    """``imrac: error: message`` as one line of at most ~300 characters."""
-    text = " ".join(message.split()) or "bad input"
-    if len(text) > MAX_ERROR_CHARS:
-        text = text[: MAX_ERROR_CHARS - 3] + "..."
-    print(f"imrac: error: {text}", file=sys.stderr)
-
-
-def _numeric_failures() -> tuple[type[BaseException], ...]:
-    """Finite but absurd numbers reaching the arithmetic.  numpy's error only if numpy was
-    loaded: a command that never loads it (``imrac relay`` on a Raspberry Pi) cannot raise it
-    and must not import numpy to report its own error.  (An ``except`` clause's classes are
-    evaluated only when an exception reaches it.)"""
-    found: list[type[BaseException]] = [OverflowError, FloatingPointError, MemoryError]
-    np = sys.modules.get("numpy")
-    if np is not None:
-        found.append(np.linalg.LinAlgError)
-    return tuple(found)
-
-
-def _run(args: argparse.Namespace) -> int:
-    try:
-        return int(args.func(args))
-    except InputError as exc:  # every bad value, setting, file or flag (imrac.errors)
-        _say_error(str(exc))
-        return EXIT_USAGE
-    except DeviceError as exc:  # a device or link failure the command did not report itself
-        _say_error(str(exc))
-        return EXIT_FAULT
-    except _numeric_failures() as exc:
-        # Finite but absurd numbers (e.g. a coefficient of 1e300) reach the linear algebra.
-        _say_error(f"cannot simulate these values: {exc}")
-        return EXIT_USAGE
-    except BrokenPipeError:  # pragma: no cover - e.g. `imrac plants | head`
-        return 0
-    except OSError as exc:
-        if exc.errno not in _NO_ROOM:
-            raise
-        # A disk, quota or file-size limit reached by a cache on the way (numba's, the
-        # design cache's): one line naming the file, never a traceback.
-        where = f"{exc.filename}: " if exc.filename else ""
-        _say_error(f"cannot write {where}{exc.strerror or exc}")
-        return EXIT_USAGE
-
-
-_NO_ROOM = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS})
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -8,13 +8,12 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ._choices import EXCITATION_SIGNALS, IDENTIFY_METHODS
-from ._outputs import atomic_write_text, check_output_file
-from .cli_args import UsageError, number_arg, seed_arg
-from .cli_runtime import stop_signals
-from .defaults import SUPPLY_V
+from .._choices import EXCITATION_SIGNALS, IDENTIFY_METHODS
+from .._outputs import atomic_write_text, check_output_file
+from ..defaults import SUPPLY_V
+from ._common import UsageError, number_arg, seed_arg, stop_signals
 
-__all__ = ["IdentifyUsageError", "add_identify_parsers"]
+__all__ = ["add_identify_parsers"]
 
 JOINT_INDEX = {"left_hip": 0, "left_knee": 1, "right_hip": 2, "right_knee": 3,
                "hip": 0, "knee": 1}  # fmt: skip
@@ -25,36 +24,33 @@ leg's coupling: a disturbance the model cannot explain).  Not in ``--out``; in t
 marked by ``settings["lead_in_samples"]``."""
 
 
-IdentifyUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
-
-
 def _load_data(args: argparse.Namespace) -> Any:
     import numpy as np
 
-    from .identify import IdentificationData, IdentificationError, read_identification_csv
+    from ..identify import IdentificationData, IdentificationError, read_identification_csv
 
     path = Path(args.data)
     if not path.is_file():
-        raise IdentifyUsageError(f"--data {path} is not a readable file")
+        raise UsageError(f"--data {path} is not a readable file")
     if args.session is not None or path.suffix.lower() in (".db", ".sqlite", ".sqlite3"):
         if args.session is None:
-            raise IdentifyUsageError("--data is a session store: give --session N")
-        from .store import StoreError, load_session
+            raise UsageError("--data is a session store: give --session N")
+        from ..store import StoreError, load_session
 
         joint = args.joint or "left_hip"
         if joint not in JOINT_INDEX or joint in ("hip", "knee"):
-            raise IdentifyUsageError(
+            raise UsageError(
                 "--joint must be left_hip, left_knee, right_hip or right_knee for a session"
             )
         try:
             rec = load_session(str(path), args.session)
         except StoreError as exc:
             # sqlalchemy's messages end in a "(Background on this error ...)" line.
-            raise IdentifyUsageError(str(exc).splitlines()[0]) from None
+            raise UsageError(str(exc).splitlines()[0]) from None
         cols = rec["columns"]
         rows = rec["rows"]
         if not rows:
-            raise IdentifyUsageError(f"session {args.session} has no samples")
+            raise UsageError(f"session {args.session} has no samples")
         rate = rec["session"].get("rate_hz")
         try:
             settings = json.loads(rec["session"].get("settings") or "{}")
@@ -64,7 +60,7 @@ def _load_data(args: argparse.Namespace) -> Any:
         ki = cols.index("k")
         rows = [r for r in rows if r[ki] >= lead]
         if not rows:
-            raise IdentifyUsageError(f"session {args.session} has no samples")
+            raise UsageError(f"session {args.session} has no samples")
         try:
             # Nominal sample times k / rate (as `imrac excite --out` writes them): each voltage
             # is held for one period, which is what the model assumes; the recorded t_s are
@@ -78,21 +74,21 @@ def _load_data(args: argparse.Namespace) -> Any:
             v = [(-1.0 if r[ri] else 1.0) * r[di] / 255.0 * SUPPLY_V for r in rows]
             y = [r[cols.index(f"measured_{joint}_rad")] for r in rows]
         except ValueError:
-            raise IdentifyUsageError("the session lacks voltage or angle columns") from None
+            raise UsageError("the session lacks voltage or angle columns") from None
         arr = [np.array([np.nan if x is None else x for x in c], dtype=float) for c in (t, v, y)]
         try:
             return IdentificationData(arr[0], arr[1], arr[2])
         except IdentificationError as exc:
-            raise IdentifyUsageError(f"session {args.session}, {joint}: {exc}") from None
+            raise UsageError(f"session {args.session}, {joint}: {exc}") from None
     if args.joint is not None:
-        raise IdentifyUsageError("--joint picks a joint of a session store; a CSV has one joint")
+        raise UsageError("--joint picks a joint of a session store; a CSV has one joint")
     try:
         return read_identification_csv(path)
     except IdentificationError as exc:
         msg = str(exc)  # the parser's own line errors already start with the file name
         if not msg.startswith(path.name):
             msg = f"{path.name}: {msg}"
-        raise IdentifyUsageError(msg) from None
+        raise UsageError(msg) from None
 
 
 def _session_id(text: str) -> int:
@@ -116,8 +112,8 @@ def _check_out(flag: str, value: str | None, suffix: str) -> Path | None:
 def _cmd_identify(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .identify import IdentificationError, ModelStructure, identify
-    from .metrics._json import json_value
+    from ..identify import IdentificationError, ModelStructure, identify
+    from ..metrics import json_value
 
     plot = _check_out("--plot", args.plot, ".png")
     save = _check_out("--save", args.save, ".json")
@@ -128,13 +124,13 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         try:
             fix = float(args.fix_a1)
         except ValueError:
-            raise IdentifyUsageError(
+            raise UsageError(
                 f"--fix-a1 must be a positive number or 'free', got {args.fix_a1[:40]!r}"
             ) from None
     if not (0.0 <= args.validate < 0.9):
-        raise IdentifyUsageError(f"--validate must be in [0, 0.9), got {args.validate}")
+        raise UsageError(f"--validate must be in [0, 0.9), got {args.validate}")
     if args.seed is not None and args.method not in ("ga", "pso", "de"):
-        raise IdentifyUsageError(f"--seed seeds ga, pso and de; --method {args.method} has none")
+        raise UsageError(f"--seed seeds ga, pso and de; --method {args.method} has none")
     try:
         structure = ModelStructure(order=args.order, fix_a1=fix)
         data = _load_data(args)
@@ -143,7 +139,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
             rng=np.random.default_rng(args.seed or 0),
         )  # fmt: skip
     except IdentificationError as exc:
-        raise IdentifyUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     out = result.to_dict()
     out["data"] = str(args.data)
     if save is not None:
@@ -153,7 +149,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         model["source"] = str(args.data)
         atomic_write_text(save, json.dumps(json_value(model), indent=2) + "\n")
     if plot is not None:
-        from .plotting import close_figure, identification_figure, save_figure
+        from ..plotting import close_figure, identification_figure, save_figure
 
         fig = identification_figure(result)
         save_figure(fig, plot)
@@ -181,25 +177,24 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 def _cmd_excite(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .hw.device import DeviceSpecError, open_device, parse_device_spec
-    from .hw.protocol import JOINTS
-    from .hw.transport import LinkError
-    from .identify import IdentificationError
-    from .identify._excite import ExcitationPlayer, excitation_signal
-    from .metrics._json import json_value
-    from .runtime.clock import probe_device_clock
-    from .runtime.loop import ClockError, LoopConfig, run_realtime
-    from .runtime.safety import SafetyConfig, SafetyLayer
+    from ..hw.device import DeviceSpecError, open_device, parse_device_spec
+    from ..hw.protocol import JOINTS
+    from ..hw.transport import LinkError
+    from ..identify import ExcitationPlayer, IdentificationError, excitation_signal
+    from ..metrics import json_value
+    from ..runtime.clock import probe_device_clock
+    from ..runtime.loop import ClockError, LoopConfig, run_realtime
+    from ..runtime.safety import SafetyConfig, SafetyLayer
 
     try:
         parse_device_spec(args.device)
     except DeviceSpecError as exc:
-        raise IdentifyUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     if args.joint not in JOINT_INDEX:
-        raise IdentifyUsageError(f"--joint must be one of {', '.join(JOINT_INDEX)}")
+        raise UsageError(f"--joint must be one of {', '.join(JOINT_INDEX)}")
     out = _check_out("--out", args.out, ".csv")
     if out is None and args.record is None:
-        raise IdentifyUsageError("give --out FILE.csv and/or --record DB for the recording")
+        raise UsageError("give --out FILE.csv and/or --record DB for the recording")
     if args.record is not None:
         # A SQLite file is probed like any output, before the device is opened; a database
         # server URL is the store's to check.
@@ -209,11 +204,11 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         if "://" not in rec_path:
             check_output_file(rec_path, "--record")
     if abs(args.offset_v or 0.0) + args.amplitude_v > SUPPLY_V:
-        raise IdentifyUsageError(f"--offset-v + --amplitude-v beyond the {SUPPLY_V:g} V supply")
+        raise UsageError(f"--offset-v + --amplitude-v beyond the {SUPPLY_V:g} V supply")
     if args.bit_ms is not None and args.signal != "prbs":
-        raise IdentifyUsageError(f"--bit-ms sets the PRBS bit; --signal {args.signal} has none")
+        raise UsageError(f"--bit-ms sets the PRBS bit; --signal {args.signal} has none")
     if args.bit_ms is not None and args.bit_ms * 1e-3 > args.duration:
-        raise IdentifyUsageError(
+        raise UsageError(
             f"--bit-ms {args.bit_ms:.4g} is longer than the excitation "
             f"(--duration {args.duration:g})"
         )
@@ -230,7 +225,7 @@ def _cmd_excite(args: argparse.Namespace) -> int:
             offset_v=offset, bit_s=bit_ms * 1e-3,
         )  # fmt: skip
     except IdentificationError as exc:
-        raise IdentifyUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     lead = round(SETTLE_S / dt)
     u = np.concatenate([np.zeros(lead), u])
     try:
@@ -238,17 +233,17 @@ def _cmd_excite(args: argparse.Namespace) -> int:
             args.device, lockstep=args.clock != "wall", rate_hz=args.rate, seed=args.seed
         )
     except LinkError as exc:
-        raise IdentifyUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     try:
         # Before anything is recorded; not through the relay unless asked (imrac run).
         if not args.device.strip().startswith("tcp://") or args.clock == "device":
             probe_device_clock(device, args.clock, args.rate)
     except (ClockError, LinkError) as exc:
         device.close()
-        raise IdentifyUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     recorder = None
     if args.record is not None:
-        from .store import SessionRecorder, StoreError
+        from ..store import SessionRecorder, StoreError
 
         try:
             recorder = SessionRecorder(
@@ -261,7 +256,7 @@ def _cmd_excite(args: argparse.Namespace) -> int:
             )  # fmt: skip
         except StoreError as exc:
             device.close()
-            raise IdentifyUsageError(str(exc).splitlines()[0]) from None
+            raise UsageError(str(exc).splitlines()[0]) from None
     rows: list[tuple[float, float, float]] = []
 
     def keep(s: Any) -> None:
@@ -275,10 +270,10 @@ def _cmd_excite(args: argparse.Namespace) -> int:
 
     # The other joints are held at their rest angle by a Ziegler-Nichols PD of the family's
     # models, so they do not swing with the excited one (and out of their range of motion).
-    from .control import PD, PerJoint
-    from .plants import preset_family
-    from .stability import ultimate_gain
-    from .tuning import zn_pd_gains
+    from ..control import PD, PerJoint
+    from ..plants import preset_family
+    from ..stability import ultimate_gain
+    from ..tuning import zn_pd_gains
 
     family = str(parse_device_spec(args.device)[1].get("family", "amiri2023"))
     models = preset_family(family)
@@ -304,7 +299,7 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     except ClockError as exc:
         if recorder is not None:
             recorder.close("no_device", {"error": str(exc)})
-        raise IdentifyUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     finally:
         device.close()
     summary = report.to_dict()

@@ -8,35 +8,31 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._outputs import check_output_dir
-from .cli_args import UsageError, number_arg, seed_arg
+from .._outputs import check_output_dir
+from ._common import UsageError, number_arg, seed_arg, with_design
 
-__all__ = ["CampaignUsageError", "add_campaign_parser"]
-
-
-CampaignUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
+__all__ = ["add_campaign_parser"]
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
-    from .campaign import CampaignError, CampaignSpec, run_campaign
-    from .experiments import ExperimentError, parse_controllers
-    from .experiments._gait import ADAPTIVE
-    from .metrics._json import json_value
+    from ..campaign import CampaignError, CampaignSpec, run_campaign
+    from ..experiments import ADAPTIVE, ExperimentError, parse_controllers
+    from ..metrics import json_value
 
     try:
         controllers = parse_controllers(args.controllers)
     except ExperimentError as exc:
-        raise CampaignUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     fail = tuple(int(x) for x in args.fail_chunk) if args.fail_chunk else ()
     if args.resume and not args.out:
-        raise CampaignUsageError("--resume needs --out (where the finished chunks are)")
+        raise UsageError("--resume needs --out (where the finished chunks are)")
     if args.controller_file is not None and not {"imrac", "pd"} & set(controllers):
-        raise CampaignUsageError(
+        raise UsageError(
             "--controller-file is used by the imrac and pd controllers only; none is in "
             "--controllers"
         )
     if args.robust and not set(ADAPTIVE) & set(controllers):
-        raise CampaignUsageError("--robust changes the adaptive controllers' MIT rule; "
+        raise UsageError("--robust changes the adaptive controllers' MIT rule; "
                                  "--controllers has none")  # fmt: skip
     settings: dict[str, Any] = dict(
         family=args.plant, n_plants=args.n_plants, perturb=args.perturb,
@@ -48,38 +44,37 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     try:
         CampaignSpec(**settings)  # every setting checked before the design is computed
     except CampaignError as exc:
-        raise CampaignUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     out = None if not args.out else check_output_dir(args.out, "--out")
     if out is not None and not (out.parent if str(out.parent) else Path(".")).is_dir():
-        raise CampaignUsageError(f"--out: directory {str(out.parent)[:120]} does not exist")
+        raise UsageError(f"--out: directory {str(out.parent)[:120]} does not exist")
     design = None
     if args.controller_file is not None or {"imrac", "pd"} & set(controllers):
         # Designed on the nominal models once, here; every chunk runs the same controller.
-        from .cli_design import DesignUsageError, with_design
-        from .experiments import GaitExperiment
+        from ..experiments import GaitExperiment
 
         try:
             cfg = with_design(GaitExperiment(
                 family=args.plant, controllers=controllers, duration_s=args.duration,
                 delay_samples=args.delay_samples, noise_std_rad=args.noise_std_rad,
             ), args.controller_file, quiet=args.quiet)  # fmt: skip
-        except (DesignUsageError, ExperimentError) as exc:
-            raise CampaignUsageError(str(exc)) from None
+        except (UsageError, ExperimentError) as exc:
+            raise UsageError(str(exc)) from None
         design = None if cfg.design is None else cfg.design.to_dict()
     try:
         spec = CampaignSpec(**settings, design=design)
     except CampaignError as exc:
-        raise CampaignUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     try:
         result = run_campaign(
             spec, executor=args.executor, out=out, resume=args.resume,
             progress=None if args.quiet else sys.stderr,
         )  # fmt: skip
     except CampaignError as exc:
-        raise CampaignUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     if out is not None and result.table:
         try:
-            from .plotting import campaign_figures, close_figure, save_figure
+            from ..plotting import campaign_figures, close_figure, save_figure
         except ImportError:  # pragma: no cover - matplotlib is an extra
             pass
         else:
@@ -90,7 +85,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(json_value(d), indent=2))
     else:
-        from .campaign import summary_markdown
+        from ..campaign import summary_markdown
 
         print(summary_markdown(result))
         if out is not None:

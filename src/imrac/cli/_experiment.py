@@ -9,17 +9,14 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ._outputs import check_output_dir
-from .cli_args import UsageError, number_arg, seed_arg
-from .defaults import MAX_AMPLITUDE
+from .._outputs import check_output_dir
+from ..defaults import MAX_AMPLITUDE
+from ._common import UsageError, joint_model_args, number_arg, seed_arg, with_design
 
 if TYPE_CHECKING:
-    from .experiments import GaitExperiment, GaitResult
+    from ..experiments import GaitExperiment, GaitResult
 
 __all__ = ["add_experiment_parser", "write_gait_outputs"]
-
-
-ExperimentUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
 
 
 def _rates(text: str) -> dict[str, tuple[float, ...]]:
@@ -35,17 +32,17 @@ def _rates(text: str) -> dict[str, tuple[float, ...]]:
         try:
             values = tuple(float(v) for v in vals.split(","))
         except ValueError:
-            raise ExperimentUsageError(f"--rates {part!r} is not a list of numbers") from None
+            raise UsageError(f"--rates {part!r} is not a list of numbers") from None
         for j in joints:
             if j not in ("hip", "knee"):
-                raise ExperimentUsageError(f"--rates: unknown joint {j!r}")
+                raise UsageError(f"--rates: unknown joint {j!r}")
             if any(not math.isfinite(v) or v < 0 for v in values):
-                raise ExperimentUsageError(
+                raise UsageError(
                     f"--rates: adaptation gains must be finite and >= 0, got {list(values)}"
                 )
             out[j] = values
     if set(out) != {"hip", "knee"}:
-        raise ExperimentUsageError("--rates needs values for both hip and knee")
+        raise UsageError("--rates needs values for both hip and knee")
     return out
 
 
@@ -53,18 +50,16 @@ def _model(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """``"100/1,20,100"`` -> ``((100,), (1, 20, 100))``."""
     num_s, sep, den_s = text.partition("/")
     if not sep:
-        raise ExperimentUsageError("--reference-model must be NUM/DEN, e.g. 100/1,20,100")
+        raise UsageError("--reference-model must be NUM/DEN, e.g. 100/1,20,100")
     try:
         num = tuple(float(v) for v in num_s.split(","))
         den = tuple(float(v) for v in den_s.split(","))
     except ValueError:
-        raise ExperimentUsageError(
-            f"--reference-model {text!r}: coefficients must be numbers"
-        ) from None
+        raise UsageError(f"--reference-model {text!r}: coefficients must be numbers") from None
     return num, den
 
 
-def add_experiment_parser(sub: Any, handler: Any) -> None:
+def add_experiment_parser(sub: Any) -> None:
     """Register ``experiment gait`` on the ``imrac`` sub-parser collection."""
     se = sub.add_parser("experiment", help="the papers' walking experiments (virtual exoskeleton)")
     kinds = se.add_subparsers(dest="experiment", required=True, parser_class=type(se))
@@ -89,53 +84,35 @@ def add_experiment_parser(sub: Any, handler: Any) -> None:
     g.add_argument("--seed", type=seed_arg, default=0)
     g.add_argument("--json", action="store_true", help="print one JSON object")
     g.add_argument("--out", help="directory for stats.json and the figures")
-    g.set_defaults(func=handler)
-
-
-def joint_model_args(args: argparse.Namespace) -> dict[str, Any]:
-    """``--hip-model`` / ``--knee-model`` as JointModels (presets, coefficients, ``file:``)."""
-    from .cli import parse_plant
-    from .plants import PlantError
-
-    out: dict[str, Any] = {}
-    for joint in ("hip", "knee"):
-        text = getattr(args, f"{joint}_model", None)
-        if text:
-            try:
-                out[joint] = parse_plant(text)
-            except PlantError as exc:
-                raise ExperimentUsageError(f"--{joint}-model: {exc}") from None
-    return out
+    g.set_defaults(func=run_from_args)
 
 
 def _refuse_unused(args: argparse.Namespace, controllers: tuple[str, ...]) -> None:
     """A flag that none of ``controllers`` would use is refused, never silently ignored."""
-    from .experiments._gait import ADAPTIVE
+    from ..experiments import ADAPTIVE
 
     adaptive = set(ADAPTIVE) & set(controllers)
     for flag, given in (("--rates", args.rates), ("--reference-model", args.reference_model),
                         ("--robust", args.robust)):  # fmt: skip
         if given and not adaptive:
-            raise ExperimentUsageError(
+            raise UsageError(
                 f"{flag} applies to the adaptive controllers ({', '.join(ADAPTIVE)}); "
                 "--controllers has none"
             )
     if args.controller_file is not None and not {"imrac", "pd"} & set(controllers):
-        raise ExperimentUsageError(
+        raise UsageError(
             "--controller-file is used by the imrac and pd controllers only; none is in "
             "--controllers"
         )
 
 
 def build_config(args: argparse.Namespace) -> GaitExperiment:
-    from .experiments import GaitExperiment, parse_controllers
-    from .trajectories import load_trajectory_csv, read_trajectory_text
+    from ..experiments import GaitExperiment, parse_controllers
+    from ..trajectories import load_trajectory_csv, read_trajectory_text
 
     """Validated settings from the command line (raises on bad input, before any work)."""
     if not (math.isfinite(args.amplitude) and 0 <= args.amplitude <= MAX_AMPLITUDE):
-        raise ExperimentUsageError(
-            f"--amplitude must be in [0, {MAX_AMPLITUDE:g}], got {args.amplitude}"
-        )
+        raise UsageError(f"--amplitude must be in [0, {MAX_AMPLITUDE:g}], got {args.amplitude}")
     controllers = parse_controllers(args.controllers)
     _refuse_unused(args, controllers)
     reference = None
@@ -145,7 +122,7 @@ def build_config(args: argparse.Namespace) -> GaitExperiment:
     rates = _rates(args.rates) if args.rates else None
     options = None
     if args.robust:
-        from .experiments import robust_options
+        from ..experiments import robust_options
 
         options = robust_options(args.plant)
     kw: dict[str, Any] = {}
@@ -170,7 +147,7 @@ def write_gait_outputs(result: GaitResult, out: Path) -> list[Path]:
     import shutil
     import tempfile
 
-    from .plotting import gait_figures, save_figure
+    from ..plotting import gait_figures, save_figure
 
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".tmp-experiment-", dir=out.parent))
@@ -189,26 +166,25 @@ def write_gait_outputs(result: GaitResult, out: Path) -> list[Path]:
 
 
 def run_from_args(args: argparse.Namespace) -> int:
-    from .adaptive import AdaptiveError
-    from .experiments import run_gait_experiment
-    from .metrics._json import json_value
-    from .trajectories import TrajectoryError
+    from ..adaptive import AdaptiveError
+    from ..experiments import run_gait_experiment
+    from ..metrics import json_value
+    from ..trajectories import TrajectoryError
 
     """The ``experiment gait`` command."""
     if args.out is not None:
         out = check_output_dir(args.out, "--out")
         if not (out.parent if str(out.parent) else Path(".")).is_dir():
-            raise ExperimentUsageError(f"--out: directory {str(out.parent)[:120]} does not exist")
+            raise UsageError(f"--out: directory {str(out.parent)[:120]} does not exist")
     try:
         cfg = build_config(args)
     except (TrajectoryError, AdaptiveError) as exc:
-        raise ExperimentUsageError(str(exc)) from None
-    from .cli_design import DesignUsageError, with_design
+        raise UsageError(str(exc)) from None
 
     try:
         cfg = with_design(cfg, args.controller_file)
-    except DesignUsageError as exc:
-        raise ExperimentUsageError(str(exc)) from None
+    except UsageError as exc:
+        raise UsageError(str(exc)) from None
     result = run_gait_experiment(cfg)
     if args.out is not None:
         write_gait_outputs(result, Path(args.out))

@@ -8,53 +8,31 @@ exits with status 3.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import os
-import signal
 import sys
 import threading
-from collections.abc import Callable, Iterator
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
-from .cli_args import UsageError, int_arg, number_arg, record_id, seed_arg
-from .defaults import MAX_AMPLITUDE
+from ..defaults import MAX_AMPLITUDE
+from ._common import (
+    EXIT_FAULT,
+    UsageError,
+    int_arg,
+    joint_model_args,
+    number_arg,
+    record_id,
+    seed_arg,
+    stop_signals,
+    with_design,
+)
 
-__all__ = ["EXIT_FAULT", "RuntimeUsageError", "add_runtime_parsers"]
+__all__ = ["add_runtime_parsers"]
 
-EXIT_FAULT = 3
 # 2**24 counts per revolution: beyond any encoder (a 4x-decoded 65,536-line one is 2**18).
 MAX_COUNTS_PER_REV = 2**24
-
-
-RuntimeUsageError = UsageError  # the one usage error of the CLI (imrac.cli_args)
-
-
-@contextlib.contextmanager
-def stop_signals(on_usr1: Callable[[], None] | None = None) -> Iterator[threading.Event]:
-    """While the block runs, SIGINT and SIGTERM set the yielded event (the loop then commands
-    zero and returns) and SIGUSR1 calls ``on_usr1``; the previous handlers come back after."""
-    stop = threading.Event()
-
-    def on_stop(_signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    def on_user(_signum: int, _frame: FrameType | None) -> None:
-        if on_usr1 is not None:
-            on_usr1()
-
-    wanted = [(signal.SIGINT, on_stop), (signal.SIGTERM, on_stop)]
-    if on_usr1 is not None:
-        wanted.append((signal.SIGUSR1, on_user))
-    old = {sig: signal.signal(sig, handler) for sig, handler in wanted}
-    try:
-        yield stop
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
 
 
 def _gains(text: str, n: int) -> dict[str, tuple[float, ...]]:
@@ -64,16 +42,16 @@ def _gains(text: str, n: int) -> dict[str, tuple[float, ...]]:
         joint, eq, vals = part.partition("=")
         j = joint.strip().lower()
         if not eq or j not in ("hip", "knee"):
-            raise RuntimeUsageError(f"--gains: expected hip=..;knee=.., got {part!r}")
+            raise UsageError(f"--gains: expected hip=..;knee=.., got {part!r}")
         try:
             values = tuple(float(v) for v in vals.split(","))
         except ValueError:
-            raise RuntimeUsageError(f"--gains {part!r}: values must be numbers") from None
+            raise UsageError(f"--gains {part!r}: values must be numbers") from None
         if len(values) != n or not all(math.isfinite(v) for v in values):
-            raise RuntimeUsageError(f"--gains {part!r}: {n} finite values expected")
+            raise UsageError(f"--gains {part!r}: {n} finite values expected")
         out[j] = values
     if set(out) != {"hip", "knee"}:
-        raise RuntimeUsageError("--gains needs values for both hip and knee")
+        raise UsageError("--gains needs values for both hip and knee")
     return out
 
 
@@ -88,7 +66,7 @@ _SAFETY_FLAGS = {
 
 def _safety_flag_message(exc: Exception) -> str:
     """A :class:`~imrac.runtime.safety.SafetyError` in the words of the flag that caused it."""
-    from .runtime.safety import SAFETY_RANGES
+    from ..runtime.safety import SAFETY_RANGES
 
     text = str(exc)
     for name, (flag, scale, unit) in _SAFETY_FLAGS.items():
@@ -103,7 +81,7 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
 
     With ``finish=False`` the controller is left to ``out["finish"]()`` (it may have to be
     designed: seconds of work that must not precede the device's own bad-input check)."""
-    from .experiments import (
+    from ..experiments import (
         CONTROLLERS,
         PAPER_INITIAL_GAINS,
         Exercise,
@@ -113,33 +91,33 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
         exercise_references,
         plan_session,
     )
-    from .hw.device import DeviceSpecError, parse_device_spec
-    from .runtime.safety import SafetyConfig, SafetyError
-    from .trajectories import TrajectoryError
+    from ..hw.device import DeviceSpecError, parse_device_spec
+    from ..runtime.safety import SafetyConfig, SafetyError
+    from ..trajectories import TrajectoryError
 
     try:
         kind, opts = parse_device_spec(args.device)
     except DeviceSpecError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     family = str(opts["family"]) if kind == "virtual" else args.family
     if args.family and kind == "virtual" and args.family != family and ":" in args.device:
-        raise RuntimeUsageError(f"--family {args.family} contradicts --device {args.device}")
+        raise UsageError(f"--family {args.family} contradicts --device {args.device}")
     family = args.family or family or "amiri2023"
     if family not in PAPER_INITIAL_GAINS:
-        raise RuntimeUsageError(f"--family must be amiri2023 or amiri2019, got {family!r}")
+        raise UsageError(f"--family must be amiri2023 or amiri2019, got {family!r}")
     if args.controller not in CONTROLLERS:
-        raise RuntimeUsageError(
+        raise UsageError(
             f"--controller must be one of {', '.join(CONTROLLERS)}, got {args.controller!r}"
         )
     dt = 1.0 / args.rate
     duration = args.duration
     if round(duration / dt) < 1:
-        raise RuntimeUsageError("--duration is shorter than one control period")
+        raise UsageError("--duration is shorter than one control period")
     if round(duration / dt) > 24 * 3600 * args.rate:
-        raise RuntimeUsageError("--duration longer than 24 h")
+        raise UsageError("--duration longer than 24 h")
     n_gains = len(PAPER_INITIAL_GAINS[family]["hip"])
     if args.gains and args.controller != "imrac-paper":
-        raise RuntimeUsageError(
+        raise UsageError(
             f"--gains sets the initial gains of imrac-paper; {args.controller} has its own "
             "(imrac: its design, --controller-file; imrac-zn: Ziegler-Nichols; mrac: zero)"
         )
@@ -149,15 +127,14 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
         # On a worn device the MIT rule runs with its robust modifications by default: the
         # plain rule lets Λ drift on the quantised loop until the derivative gain chatters
         # (IMRAC-ZN faults on overspeed after ~38 s at half amplitude; docs/adaptive.md).
-        from .experiments import robust_options
+        from ..experiments import robust_options
 
         kw["options"] = robust_options(family)
-    from .cli_experiment import ExperimentUsageError, joint_model_args
 
     try:
         models = joint_model_args(args)
-    except ExperimentUsageError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+    except UsageError as exc:
+        raise UsageError(str(exc)) from None
     if models:
         kw["models"] = models
     try:
@@ -166,21 +143,21 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
             amplitude=args.amplitude, duration_s=duration, initial_gains=init, **kw,
         )  # fmt: skip
     except ExperimentError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     try:
         safety_cfg = SafetyConfig(
             max_speed_rad_s=args.max_speed, watchdog_s=args.link_timeout_ms * 1e-3
         )
     except SafetyError as exc:
-        raise RuntimeUsageError(_safety_flag_message(exc)) from None
+        raise UsageError(_safety_flag_message(exc)) from None
     exercise_kw: dict[str, Any] = {}
     if args.trajectory != "gait":
-        from .trajectories import read_trajectory_text
+        from ..trajectories import read_trajectory_text
 
         try:  # read up to its cap, never whole: a huge file is refused in bounded memory
             text = read_trajectory_text(args.trajectory, "--trajectory")
         except TrajectoryError as exc:
-            raise RuntimeUsageError(f"--trajectory must be 'gait' or a CSV file: {exc}") from None
+            raise UsageError(f"--trajectory must be 'gait' or a CSV file: {exc}") from None
         exercise_kw = {"csv_text": text, "csv_name": Path(args.trajectory).name}
     exercise = Exercise(duration_s=duration, stride_s=args.stride, amplitude=args.amplitude,
                         limits=safety_cfg.limits, **exercise_kw)  # fmt: skip
@@ -189,35 +166,32 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
         if "://" not in rec:
             parent = Path(rec).parent
             if not parent.is_dir():
-                raise RuntimeUsageError(f"--record: directory {parent} does not exist")
+                raise UsageError(f"--record: directory {parent} does not exist")
             if Path(rec).is_dir():
-                raise RuntimeUsageError(f"--record {rec} is a directory")
-    from .cli_design import DesignUsageError, with_design
+                raise UsageError(f"--record {rec} is a directory")
 
     try:
         # The exercise first: a walk outside the range of motion is refused before any
         # design is computed.
         exercise_references(exercise, dt)
     except TrajectoryError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     if args.controller_file is not None:
         if args.controller != "imrac":
-            raise RuntimeUsageError(
-                "--controller-file is the designed IMRAC: use --controller imrac"
-            )
+            raise UsageError("--controller-file is the designed IMRAC: use --controller imrac")
         try:  # the file is read and checked now, before the device is opened
             cfg = with_design(cfg, args.controller_file)
-        except DesignUsageError as exc:
-            raise RuntimeUsageError(str(exc)) from None
+        except UsageError as exc:
+            raise UsageError(str(exc)) from None
 
     def make_plan() -> dict[str, Any]:
         try:
             spec = controller_spec(with_design(cfg, None), args.controller)
             plan = plan_session(spec, exercise)
-        except DesignUsageError as exc:
-            raise RuntimeUsageError(str(exc)) from None
+        except UsageError as exc:
+            raise UsageError(str(exc)) from None
         except (ExperimentError, TrajectoryError) as exc:
-            raise RuntimeUsageError(str(exc)) from None
+            raise UsageError(str(exc)) from None
         return {
             "controller": plan.controller, "initial_gains": plan.initial_gains,
             "reference": plan.reference, "trajectory": plan.description, "spec": spec,
@@ -234,25 +208,25 @@ def _check_port_free(spec: str) -> None:
     """A serial device that does not exist or that another run holds is refused now, before
     any work, and without opening it (opening resets an Arduino: the other run would lose
     its device)."""
-    from .hw.device import parse_device_spec
-    from .hw.transport import port_in_use
+    from ..hw.device import parse_device_spec
+    from ..hw.transport import port_in_use
 
     kind, opts = parse_device_spec(spec)
     if kind != "serial":
         return
     port = str(opts["port"])
     if not os.path.exists(port):
-        raise RuntimeUsageError(f"--device {spec}: serial port {port} does not exist")
+        raise UsageError(f"--device {spec}: serial port {port} does not exist")
     holder = port_in_use(port)
     if holder is not None:
-        raise RuntimeUsageError(
+        raise UsageError(
             f"--device {spec}: serial port {port} is in use by process {holder} (another run?)"
         )
 
 
 def _check_record(db: str, duration_s: float, rate_hz: float) -> None:
     """``--record``: a file that can be written, on a disk with room for the whole session."""
-    from ._outputs import OutputError, check_output_file, free_bytes
+    from .._outputs import OutputError, check_output_file, free_bytes
 
     if "://" in db and not db.startswith("sqlite:///"):
         return  # a database server: its own space
@@ -260,11 +234,11 @@ def _check_record(db: str, duration_s: float, rate_hz: float) -> None:
     try:
         check_output_file(path, "--record")
     except OutputError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     need = duration_s * rate_hz * RECORD_BYTES_PER_PERIOD + RECORD_MARGIN_BYTES
     free = free_bytes(path)
     if free < need:
-        raise RuntimeUsageError(
+        raise UsageError(
             f"--record {path}: {free / 1e6:.1f} MB free on its disk, a {duration_s:g} s session "
             f"at {rate_hz:g} Hz needs about {need / 1e6:.1f} MB"
         )
@@ -277,17 +251,17 @@ RECORD_MARGIN_BYTES = 4_000_000
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .hw.device import open_device
-    from .hw.transport import LinkError
-    from .metrics._json import json_value
-    from .runtime.clock import probe_device_clock
-    from .runtime.loop import ClockError, LoopConfig, gain_names, run_realtime
-    from .runtime.safety import SafetyLayer
-    from .store import SessionRecorder, StoreError
+    from ..hw.device import open_device
+    from ..hw.transport import LinkError
+    from ..metrics import json_value
+    from ..runtime.clock import probe_device_clock
+    from ..runtime.loop import ClockError, LoopConfig, gain_names, run_realtime
+    from ..runtime.safety import SafetyLayer
+    from ..store import SessionRecorder, StoreError
 
     plan = _build_run(args, finish=False)
     if args.seed is not None and plan["kind"] != "virtual":
-        raise RuntimeUsageError(
+        raise UsageError(
             "--seed seeds the in-process virtual device (--device virtual); "
             "imrac virtual-device takes its own --seed"
         )
@@ -299,7 +273,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
         except (OSError, AttributeError) as exc:
-            raise RuntimeUsageError(f"--realtime: cannot switch to SCHED_FIFO: {exc}") from None
+            raise UsageError(f"--realtime: cannot switch to SCHED_FIFO: {exc}") from None
     # Everything that takes time comes before the device is opened (the design, the
     # recorder's writer process): a real device's watchdog and link timeout start with it.
     plan.update(plan["finish"]())
@@ -325,7 +299,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         try:
             recorder = SessionRecorder(str(args.record), meta)
         except StoreError as exc:
-            raise RuntimeUsageError(str(exc)) from None
+            raise UsageError(str(exc)) from None
     try:
         # A virtual leg is built from the same (identified) models as the controllers, stepped
         # at the loop's period.
@@ -336,7 +310,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except LinkError as exc:
         if recorder is not None:
             recorder.discard()
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     try:
         # Whether the clock asked for can run on this device: known before any motion, and
         # the session is then taken back.  Not through the relay unless --clock device asks:
@@ -347,7 +321,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         device.close()
         if recorder is not None:
             recorder.discard()
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     estop = threading.Event()
     with stop_signals(on_usr1=estop.set) as stop:
         # From here on Ctrl-C / SIGTERM stop the motors and SIGUSR1 is an e-stop.
@@ -369,7 +343,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         except ClockError as exc:
             if recorder is not None:
                 recorder.discard()
-            raise RuntimeUsageError(str(exc)) from None
+            raise UsageError(str(exc)) from None
         finally:
             device.close()
     out = report.to_dict()
@@ -427,12 +401,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_virtual_device(args: argparse.Namespace) -> int:
-    from .hw.firmware_model import FirmwareModel
-    from .hw.serve import FaultInjection, PtyDevice, open_pty
-    from .hw.virtual import VirtualExoskeleton
+    from ..hw.firmware_model import FirmwareModel
+    from ..hw.serve import FaultInjection, PtyDevice, open_pty
+    from ..hw.virtual import VirtualExoskeleton
 
     if not args.pty:
-        raise RuntimeUsageError("virtual-device needs --pty (the only transport it serves)")
+        raise UsageError("virtual-device needs --pty (the only transport it serves)")
     try:
         faults = FaultInjection(
             corrupt_prob=args.corrupt, drop_prob=args.drop, delay_s=args.delay_ms * 1e-3,
@@ -443,18 +417,18 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
             watchdog_s=args.watchdog_ms * 1e-3, counts_per_rev=args.counts_per_rev
         )
     except ValueError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     exo: Any
     if args.firmware is not None:
         exo = _firmware_in_the_loop(args)
     else:
         if args.harness is not None:
-            raise RuntimeUsageError("--harness runs --firmware: give the firmware's ELF too")
+            raise UsageError("--harness runs --firmware: give the firmware's ELF too")
         try:
             exo = VirtualExoskeleton(args.family, dt=1.0 / args.rate, firmware=firmware,
                                      seed=args.seed)  # fmt: skip
         except ValueError as exc:
-            raise RuntimeUsageError(str(exc)) from None
+            raise UsageError(str(exc)) from None
     master, slave, path = open_pty()
     server = PtyDevice(exo, master, faults, lockstep=args.clock == "device")
     # SIGUSR1 toggles the virtual MCU's e-stop input.
@@ -481,24 +455,24 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
 
 def _firmware_in_the_loop(args: argparse.Namespace) -> Any:
     """``virtual-device --firmware ELF``: the real firmware in simavr, checked before start."""
-    from .hw.avr import CATCH_UP_CYCLES, AvrHarness, FirmwareInTheLoop, HarnessError
+    from ..hw.avr import CATCH_UP_CYCLES, AvrHarness, FirmwareInTheLoop, HarnessError
 
     elf = Path(args.firmware)
     if not elf.is_file():
-        raise RuntimeUsageError(f"--firmware {elf} is not a file (build it: make -C firmware)")
+        raise UsageError(f"--firmware {elf} is not a file (build it: make -C firmware)")
     with open(elf, "rb") as f:
         if f.read(4) != b"\x7fELF":
-            raise RuntimeUsageError(f"--firmware {elf} is not an ELF file")
+            raise UsageError(f"--firmware {elf} is not an ELF file")
     # What the firmware binary fixes itself cannot be set here: refuse rather than ignore.
     if args.clock != "device":
-        raise RuntimeUsageError("--firmware runs lock-step only (the emulated MCU's own time)")
+        raise UsageError("--firmware runs lock-step only (the emulated MCU's own time)")
     if args.watchdog_ms != 50.0:
-        raise RuntimeUsageError(
+        raise UsageError(
             "--watchdog-ms is compiled into the firmware (IMRAC_WATCHDOG_US, 50 ms): "
             "rebuild it to change it"
         )
     if args.glitch_at is not None:
-        raise RuntimeUsageError("--glitch-at is the Python model's fault; not with --firmware")
+        raise UsageError("--glitch-at is the Python model's fault; not with --firmware")
     try:
         harness = AvrHarness(elf, args.harness, min_edge_cycles=CATCH_UP_CYCLES)
         return FirmwareInTheLoop(
@@ -506,7 +480,7 @@ def _firmware_in_the_loop(args: argparse.Namespace) -> Any:
             counts_per_rev=args.counts_per_rev, harness=harness,
         )  # fmt: skip
     except (HarnessError, ValueError) as exc:
-        raise RuntimeUsageError(f"--firmware: {exc}") from None
+        raise UsageError(f"--firmware: {exc}") from None
 
 
 # ------------------------------------------------------------------------ imrac relay
@@ -514,22 +488,22 @@ def _firmware_in_the_loop(args: argparse.Namespace) -> Any:
 
 def _cmd_relay(args: argparse.Namespace) -> int:
     # The standard library and pyserial only: the relay runs on a Pi without numpy.
-    from .hw.relay import run_relay
-    from .hw.spec import DeviceSpecError, parse_device_spec, parse_host_port
-    from .hw.transport import LinkError, SerialTransport
+    from ..hw.relay import run_relay
+    from ..hw.spec import DeviceSpecError, parse_device_spec, parse_host_port
+    from ..hw.transport import LinkError, SerialTransport
 
     try:
         listen = parse_host_port(args.listen, lowest_port=0)
     except ValueError as exc:
-        raise RuntimeUsageError(f"--listen: {exc}") from None
+        raise UsageError(f"--listen: {exc}") from None
     try:
         _, opts = parse_device_spec("serial:" + args.serial)
     except DeviceSpecError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     try:
         serial = SerialTransport(str(opts["port"]), int(str(opts["baud"])))
     except LinkError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
@@ -541,7 +515,7 @@ def _cmd_relay(args: argparse.Namespace) -> int:
                 ready=lambda a: print(f"{a[0]}:{a[1]}", flush=True),
             )  # fmt: skip
     except OSError as exc:
-        raise RuntimeUsageError(f"--listen {args.listen}: {exc}") from None
+        raise UsageError(f"--listen {args.listen}: {exc}") from None
     finally:
         serial.close()
     return 0 if stats.ended == "stopped" else 1
@@ -551,14 +525,14 @@ def _cmd_relay(args: argparse.Namespace) -> int:
 
 
 def _cmd_sessions(args: argparse.Namespace) -> int:
-    from .metrics._json import json_value
-    from .store import StoreError, list_sessions
+    from ..metrics import json_value
+    from ..store import StoreError, list_sessions
 
     _existing_db(args.db)
     try:
         rows = list_sessions(args.db)
     except StoreError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     if args.json:
         print(json.dumps(json_value(rows), indent=2))
         return 0
@@ -578,29 +552,29 @@ def _existing_db(db: str) -> None:
         return
     path = Path(db[len("sqlite:///") :] if db.startswith("sqlite:///") else db)
     if not path.is_file():
-        raise RuntimeUsageError(f"--db {db} is not a database file")
+        raise UsageError(f"--db {db} is not a database file")
     try:
         with path.open("rb") as fh:
             head = fh.read(16)
     except OSError as exc:
-        raise RuntimeUsageError(f"--db {db}: {exc.strerror or exc}") from None
+        raise UsageError(f"--db {db}: {exc.strerror or exc}") from None
     if head != b"SQLite format 3\x00":
-        raise RuntimeUsageError(f"--db {db} is not an imrac session store (not an SQLite file)")
+        raise UsageError(f"--db {db} is not an imrac session store (not an SQLite file)")
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from ._outputs import OutputError, check_output_file
-    from .store import StoreError, export_session
+    from .._outputs import OutputError, check_output_file
+    from ..store import StoreError, export_session
 
     _existing_db(args.db)
     try:
         out = check_output_file(args.out, "--out", (".csv", ".parquet"))
     except OutputError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     try:
         n = export_session(args.db, args.session, out)
     except StoreError as exc:
-        raise RuntimeUsageError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     print(f"wrote {n} samples of session {args.session} to {out}")
     return 0
 

@@ -1,0 +1,7 @@
+"""``python -m imrac.cli``."""
+
+import sys
+
+from ._main import main
+
+sys.exit(main())
