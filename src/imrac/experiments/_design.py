@@ -76,14 +76,12 @@ FloatArray = NDArray[np.float64]
 
 __all__ = [
     "DESIGN_METHODS",
-    "RATE_GRID",
-    "W_STEP",
     "DesignError",
     "DesignResult",
     "DesignSettings",
+    "closed_loop_model",
     "design_controller",
     "fixed_gains",
-    "interaction_torque",
 ]
 
 DESIGN_METHODS: tuple[str, ...] = ("pso", "ga", "de")

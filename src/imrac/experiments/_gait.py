@@ -63,6 +63,7 @@ __all__ = [
     "ADAPTIVE",
     "CONTROLLERS",
     "DEFAULT_RATES",
+    "JOINTS",
     "PAPER_INITIAL_GAINS",
     "ExperimentError",
     "GaitExperiment",

@@ -26,15 +26,7 @@ from ..defaults import MAX_SUPPLY_V, SUPPLY_V
 from ..errors import InputError
 from ..plants._joint import JointModel
 
-__all__ = [
-    "LAWS",
-    "SPEC_FORMAT",
-    "SPEC_VERSION",
-    "ControllerSpec",
-    "JointSpec",
-    "SpecError",
-    "models_digest",
-]
+__all__ = ["LAWS", "SPEC_VERSION", "ControllerSpec", "JointSpec", "SpecError", "models_digest"]
 
 SPEC_FORMAT = "imrac-controller"
 SPEC_VERSION = 1

@@ -1,38 +1,9 @@
 """System identification: joint models ``b / a(s)`` from recorded voltage and angle."""
 
-from ._data import (
-    MAX_CSV_BYTES,
-    MAX_SAMPLES,
-    IdentificationData,
-    IdentificationError,
-    parse_identification_csv,
-    read_identification_csv,
-)
-from ._estimate import (
-    IDENTIFY_METHODS,
-    IdentificationResult,
-    ResidualAnalysis,
-    fit_percent,
-    identify,
-)
-from ._excite import EXCITATION_SIGNALS, ExcitationPlayer, excitation_signal
-from ._model import MAX_ORDER, ModelStructure
+from . import _data, _estimate, _excite, _model
+from ._data import *  # noqa: F403
+from ._estimate import *  # noqa: F403
+from ._excite import *  # noqa: F403
+from ._model import *  # noqa: F403
 
-__all__ = [
-    "EXCITATION_SIGNALS",
-    "IDENTIFY_METHODS",
-    "MAX_CSV_BYTES",
-    "MAX_ORDER",
-    "MAX_SAMPLES",
-    "ExcitationPlayer",
-    "IdentificationData",
-    "IdentificationError",
-    "IdentificationResult",
-    "ModelStructure",
-    "ResidualAnalysis",
-    "excitation_signal",
-    "fit_percent",
-    "identify",
-    "parse_identification_csv",
-    "read_identification_csv",
-]
+__all__ = [*_data.__all__, *_estimate.__all__, *_excite.__all__, *_model.__all__]

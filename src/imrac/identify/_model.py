@@ -23,7 +23,7 @@ from ._data import IdentificationError
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["MAX_ORDER", "ModelStructure", "coefficients", "from_monic", "to_params"]
+__all__ = ["MAX_ORDER", "ModelStructure"]
 
 MAX_ORDER = 5
 

@@ -4,33 +4,10 @@ The runtime writes it (:class:`SessionRecorder`); the clinician interface and
 ``imrac sessions`` / ``imrac export`` read it.
 """
 
-from ._designs import cached_design, design_cache_dir
-from ._export import (
-    OUTCOMES,
-    export_session,
-    list_sessions,
-    load_session,
-    session_outcome,
-    write_session,
-)
-from ._recorder import RecordSummary, SessionRecorder, SessionWriter, append_event
-from ._schema import SAMPLE_COLUMNS, StoreError, engine_for, metadata
+from . import _designs, _export, _recorder, _schema
+from ._designs import *  # noqa: F403
+from ._export import *  # noqa: F403
+from ._recorder import *  # noqa: F403
+from ._schema import *  # noqa: F403
 
-__all__ = [
-    "OUTCOMES",
-    "SAMPLE_COLUMNS",
-    "RecordSummary",
-    "SessionRecorder",
-    "SessionWriter",
-    "StoreError",
-    "append_event",
-    "cached_design",
-    "design_cache_dir",
-    "engine_for",
-    "export_session",
-    "list_sessions",
-    "load_session",
-    "metadata",
-    "session_outcome",
-    "write_session",
-]
+__all__ = [*_designs.__all__, *_export.__all__, *_recorder.__all__, *_schema.__all__]

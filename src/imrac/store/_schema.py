@@ -26,15 +26,7 @@ from sqlalchemy import (
 from ..errors import InputError
 from ..hw.protocol import JOINTS
 
-__all__ = [
-    "SAMPLE_COLUMNS",
-    "StoreError",
-    "engine_for",
-    "events",
-    "metadata",
-    "samples",
-    "sessions",
-]
+__all__ = ["SAMPLE_COLUMNS", "StoreError", "engine_for", "metadata"]
 
 
 class StoreError(InputError):

@@ -1,11 +1,10 @@
 """Clinician and patient interface: a FastAPI application over the runtime and the session store
 (``imrac serve``)."""
 
-from ._app import DEFAULT_DEVICES, check_devices, create_app, hash_password
-from ._live import prefer_cpu
-from ._models import LoginAttempt, Patient, User, WebSession
+from . import _app, _auth, _live, _models
+from ._app import *  # noqa: F403
+from ._auth import *  # noqa: F403
+from ._live import *  # noqa: F403
+from ._models import *  # noqa: F403
 
-__all__ = [
-    "DEFAULT_DEVICES", "LoginAttempt", "Patient", "User", "WebSession", "check_devices",
-    "create_app", "hash_password", "prefer_cpu",
-]  # fmt: skip
+__all__ = [*_app.__all__, *_auth.__all__, *_live.__all__, *_models.__all__]

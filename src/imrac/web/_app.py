@@ -33,12 +33,12 @@ from sqlalchemy import Engine, delete, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from ..store import StoreError, engine_for, list_sessions, load_session, write_session
-from ._auth import LoginThrottle, SecurityHeaders, address_key, hash_password
+from ._auth import LoginThrottle, SecurityHeaders, address_key
 from ._history import PLAIN_OUTCOME, summarize
 from ._live import LiveSession
 from ._models import Design, Patient, User, WebSession
 
-__all__ = ["DEFAULT_DEVICES", "check_devices", "create_app", "hash_password"]
+__all__ = ["DEFAULT_DEVICES", "check_devices", "create_app"]
 
 ROLES = ("physiotherapist", "patient")
 SESSION_TTL_S = 8 * 3600

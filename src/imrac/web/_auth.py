@@ -34,22 +34,7 @@ from sqlalchemy.orm import Session
 
 from ._models import LoginAttempt, User
 
-__all__ = [
-    "ACCOUNT_BASE_S",
-    "ACCOUNT_FREE",
-    "ACCOUNT_MAX_S",
-    "ACCOUNT_SHARE",
-    "ADDR_BASE_S",
-    "ADDR_FREE",
-    "ADDR_MAX_S",
-    "CSP",
-    "WINDOW_S",
-    "LoginThrottle",
-    "SecurityHeaders",
-    "address_key",
-    "backoff",
-    "hash_password",
-]
+__all__ = ["hash_password"]
 
 WINDOW_S = 3600.0
 ADDR_FREE = 5

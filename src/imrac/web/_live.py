@@ -36,14 +36,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = [
-    "PREFERRED_NICE",
-    "LiveSession",
-    "Pausable",
-    "build_plan",
-    "prefer_cpu",
-    "serve_with_standby",
-]
+__all__ = ["prefer_cpu"]
 
 FEED_PERIOD_S = 0.04  # 25 Hz to the browser
 

@@ -11,7 +11,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 from ..store import metadata
 
-__all__ = ["Base", "Design", "LoginAttempt", "Patient", "User", "WebSession"]
+__all__ = ["LoginAttempt", "Patient", "User", "WebSession"]
 
 
 class Base(DeclarativeBase):
