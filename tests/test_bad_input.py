@@ -162,7 +162,7 @@ CASES = [
     case("gait-trajectory-dev-zero", *GAIT, "--trajectory-csv", "/dev/zero"),
     case("gait-out-proc", *GAIT, "--out", "/proc/x"),
     case("gait-out-file", *GAIT, "--out", "{empty}"),
-    case("gait-rates-unused", *GAIT, "--rates", "1,1"),
+    case("gait-rates-unused", *GAIT, "--rates", "K=1,Lambda=1"),
     case("gait-robust-unused", *GAIT, "--controllers", "pid", "--robust"),
     case("gait-reference-model-unused", *GAIT, "--controllers", "pid", "--reference-model", "2019"),
     case("gait-controller-file-unused", *GAIT, "--controllers", "mrac", "--controller-file", "c"),

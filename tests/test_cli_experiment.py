@@ -51,7 +51,7 @@ def _csv(tmp_path: Path, knee_deg: float) -> Path:
 @pytest.mark.parametrize(
     ("extra", "msg"),
     [
-        (["--rates=-1,1"], ">= 0"),
+        (["--rates=K=-1,Lambda=1"], ">= 0"),
         (["--controllers", "mrac,lqr"], "unknown controller"),
         (["--plant", "amiri2020"], "unknown plant family"),
         (["--reference-model", "1/1,-1,2"], "not stable"),
@@ -61,8 +61,10 @@ def _csv(tmp_path: Path, knee_deg: float) -> Path:
         (["--seed=-1"], "--seed"),
         (["--trajectory-csv", "KNEE_OUT"], "knee"),
         (["--trajectory-csv", "/nonexistent.csv"], "not a readable file"),
-        (["--plant", "amiri2019", "--rates", "1,1"], "3 adaptation gains expected"),
-        (["--rates", "1,1,1"], "2 adaptation gains expected"),
+        (["--plant", "amiri2019", "--rates", "K=1,Lambda=1"], "known: Kp, Ki, Kd"),
+        (["--rates", "K=1"], "missing Lambda"),
+        (["--rates", "1,1"], "NAME=VALUE"),
+        (["--rates", "hip:K=1,Lambda=1"], "needed for knee"),
         (["--reference-model", "2020"], "NUM/DEN"),
         (["--stride", "0.001"], "stride"),
     ],

@@ -52,16 +52,31 @@ RUN_CASES = {
         ["--controller", "foo"],
     ),
     "gains-count": (
-        [*RUN[:4], "imrac-paper", "--duration", "0.1", "--gains", "hip=1"],
-        ["--gains", "hip=1"],
+        [*RUN[:4], "imrac-paper", "--duration", "0.1", "--gains", "hip:K=1"],
+        ["--gains", "missing Lambda"],
     ),
     "gains-knee-missing": (
-        [*RUN[:4], "imrac-paper", "--duration", "0.1", "--gains", "hip=1,2"],
+        [*RUN[:4], "imrac-paper", "--duration", "0.1", "--gains", "hip:K=1,Lambda=2"],
         ["--gains", "knee"],
     ),
     "gains-not-numbers": (
-        [*RUN[:4], "imrac-paper", "--duration", "0.1", "--gains", "hip=a,b;knee=1,2"],
-        ["--gains", "numbers"],
+        [
+            *RUN[:4],
+            "imrac-paper",
+            "--duration",
+            "0.1",
+            "--gains",
+            "hip:K=a,Lambda=1;knee:K=1,Lambda=2",
+        ],
+        ["--gains", "not a number"],
+    ),
+    "gains-by-position": (  # the form before the one format of gains: named now
+        [*RUN[:4], "imrac-paper", "--duration", "0.1", "--gains", "hip=5.34,19.9;knee=1,2"],
+        ["--gains", "name each one", "hip:K=..,Lambda=.."],
+    ),
+    "gains-pid-names-on-the-2023-law": (
+        [*RUN[:4], "imrac-paper", "--duration", "0.1", "--gains", "Kp=1,Ki=1,Kd=1"],
+        ["--gains", "unknown gain name", "K, Lambda"],
     ),
     "trajectory-missing": (
         [*RUN, "--trajectory", "/nonexistent.csv"],

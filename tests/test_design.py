@@ -222,5 +222,5 @@ def test_run_imrac_walks_the_virtual_exoskeleton(rate: str) -> None:
 
 def test_gains_are_refused_where_they_would_be_ignored() -> None:
     r = run_cli(["run", "--device", "virtual", "--controller", "imrac-zn", "--gains",
-                 "hip=1,1;knee=1,1", "--duration", "0.1"])  # fmt: skip
+                 "hip:K=1,Lambda=1;knee:K=1,Lambda=1", "--duration", "0.1"])  # fmt: skip
     assert r.returncode == 2 and "imrac-paper" in r.stderr and "Traceback" not in r.stderr

@@ -16,6 +16,7 @@ __all__ = [
     "CONTROLLER_GAINS",
     "CRITERIA",
     "EXCITATION_SIGNALS",
+    "FAMILY_GAINS",
     "IDENTIFY_METHODS",
     "METHODS",
     "Criterion",
@@ -26,6 +27,13 @@ __all__ = [
 CONTROLLER_GAINS: Mapping[str, tuple[str, ...]] = {
     "pd": ("K", "Lambda"),
     "pid": ("Kp", "Ki", "Kd"),
+}
+
+# The gains of each joint-model family's adaptive law (initial gains and adaptation rates
+# are named by them): the 2023 PD law u = K(e + Λė), the 2019 PID law.
+FAMILY_GAINS: Mapping[str, tuple[str, ...]] = {
+    "amiri2023": CONTROLLER_GAINS["pd"],
+    "amiri2019": CONTROLLER_GAINS["pid"],
 }
 
 Criterion = Literal["itae", "iae", "ise", "itse"]

@@ -20,6 +20,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
+from .._choices import FAMILY_GAINS
 from ..errors import InputError
 
 if TYPE_CHECKING:
@@ -28,9 +29,10 @@ if TYPE_CHECKING:
 
 __all__ = [
     "EXIT_FAULT", "EXIT_USAGE", "MAX_FILE_BYTES", "UsageError", "design_progress", "int_arg",
-    "joint_model_args", "load_controller_file", "load_model_file", "number_arg", "parse_plant",
-    "read_small_text", "record_id", "seed_arg", "shown", "stop_signals", "with_design",
-]  # fmt: skip  # fmt: skip
+    "joint_gains", "joint_model_args", "load_controller_file", "load_model_file", "number_arg",
+    "parse_plant", "read_small_text", "record_id", "seed_arg", "shown", "stop_signals",
+    "with_design",
+]  # fmt: skip
 
 
 EXIT_USAGE = 2
@@ -235,6 +237,27 @@ def joint_model_args(args: argparse.Namespace) -> dict[str, Any]:
             except PlantError as exc:
                 raise UsageError(f"--{joint}-model: {exc}") from None
     return out
+
+
+def joint_gains(
+    flag: str, text: str, family: str, *, what: str = "gain", nonnegative: bool = False
+) -> dict[str, tuple[float, ...]]:
+    """``hip:K=5.3,Lambda=19.9;knee:K=2.7,Lambda=8.9`` (the one text format of gains,
+    :func:`imrac.control.parse_joint_gains`) as values per joint, in the order of the
+    ``family``'s law; items with no joint apply to both."""
+    from ..control import ControllerError, parse_joint_gains
+
+    names = FAMILY_GAINS[family]
+    try:
+        per_joint = parse_joint_gains(text, names, what=what)
+    except ControllerError as exc:
+        raise UsageError(f"{flag}: {exc}") from None
+    if nonnegative:
+        for j, g in per_joint.items():
+            bad = [n for n, v in g.items() if v < 0]
+            if bad:
+                raise UsageError(f"{flag}: {what}s must be >= 0, got {j} {bad[0]}={g[bad[0]]:g}")
+    return {j: tuple(g[n] for n in names) for j, g in per_joint.items()}
 
 
 # --------------------------------------- controller files (--controller-file) and the design cache

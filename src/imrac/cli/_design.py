@@ -65,6 +65,7 @@ def _models(args: argparse.Namespace) -> dict[str, JointModel]:
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
+    from ..control import format_gains
     from ..experiments import (
         DesignSettings,
         GaitExperiment,
@@ -108,8 +109,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
     print(f"IMRAC designed for {args.plant} models {models_digest(models)} at {args.rate:g} Hz "
           f"({args.method}, seed {args.seed}, {fig['wall_time_s']:.1f} s)")  # fmt: skip
     for j, f in fig["joints"].items():
-        gains = ", ".join(f"{k} = {v:.4g}" for k, v in f["gains"].items())
-        print(f"  {j:<5} {gains}; |z|max {f['pole_radius']:.4f}, GM {f['gain_margin_db']:.1f} dB, "
+        print(f"  {j:<5} {format_gains(f['gains'])}; |z|max {f['pole_radius']:.4f}, "
+              f"GM {f['gain_margin_db']:.1f} dB, "
               f"PM {f['phase_margin_deg']:.1f} deg")  # fmt: skip
     r = fig["rates"]
     print(f"  adaptation: c = {r['chosen_c']:g} (rates = c x gains); worst-case walk error ratio "

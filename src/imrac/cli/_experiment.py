@@ -9,41 +9,15 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .._choices import FAMILY_GAINS
 from .._outputs import check_output_dir
 from ..defaults import MAX_AMPLITUDE
-from ._common import UsageError, joint_model_args, number_arg, seed_arg, with_design
+from ._common import UsageError, joint_gains, joint_model_args, number_arg, seed_arg, with_design
 
 if TYPE_CHECKING:
     from ..experiments import GaitExperiment, GaitResult
 
 __all__ = ["add_experiment_parser", "write_gait_outputs"]
-
-
-def _rates(text: str) -> dict[str, tuple[float, ...]]:
-    """``"1,1"`` (both joints) or ``"hip=1,1;knee=2,2"``."""
-    out: dict[str, tuple[float, ...]] = {}
-    parts = [p for p in text.split(";") if p.strip()]
-    for part in parts:
-        if "=" in part:
-            joint, _, vals = part.partition("=")
-            joints = [joint.strip().lower()]
-        else:
-            joints, vals = ["hip", "knee"], part
-        try:
-            values = tuple(float(v) for v in vals.split(","))
-        except ValueError:
-            raise UsageError(f"--rates {part!r} is not a list of numbers") from None
-        for j in joints:
-            if j not in ("hip", "knee"):
-                raise UsageError(f"--rates: unknown joint {j!r}")
-            if any(not math.isfinite(v) or v < 0 for v in values):
-                raise UsageError(
-                    f"--rates: adaptation gains must be finite and >= 0, got {list(values)}"
-                )
-            out[j] = values
-    if set(out) != {"hip", "knee"}:
-        raise UsageError("--rates needs values for both hip and knee")
-    return out
 
 
 def _model(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -74,7 +48,11 @@ def add_experiment_parser(sub: Any) -> None:
     g.add_argument("--amplitude", type=number_arg("--amplitude", 0, MAX_AMPLITUDE, strict=False),
                    default=1.0, help="share of normal range")  # fmt: skip
     g.add_argument("--trajectory-csv", help="reference CSV (t_s, hip_deg|hip_rad, knee_...)")
-    g.add_argument("--rates", help="adaptation gains, e.g. 1,1 or hip=1,1;knee=2,2")
+    g.add_argument(
+        "--rates",
+        help="adaptation rates by gain, e.g. K=1,Lambda=1 (both joints) or "
+        "hip:K=1,Lambda=1;knee:K=2,Lambda=2",
+    )
     g.add_argument(
         "--reference-model", metavar="NUM/DEN",
         help="adaptive controllers' reference model: 2019, 2023 or NUM/DEN (e.g. 100/1,20,100)",
@@ -119,7 +97,12 @@ def build_config(args: argparse.Namespace) -> GaitExperiment:
     if args.trajectory_csv:
         text = read_trajectory_text(args.trajectory_csv, "--trajectory-csv")
         reference = load_trajectory_csv(text, dt=1e-3, duration_s=args.duration)
-    rates = _rates(args.rates) if args.rates else None
+    rates = None
+    if args.rates:
+        if args.plant not in FAMILY_GAINS:
+            raise UsageError(f"--plant must be amiri2023 or amiri2019, got {args.plant!r}")
+        rates = joint_gains("--rates", args.rates, args.plant, what="adaptation rate",
+                            nonnegative=True)  # fmt: skip
     options = None
     if args.robust:
         from ..experiments import robust_options

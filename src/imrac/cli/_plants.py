@@ -223,7 +223,7 @@ def parse_bounds(text: str, names: Sequence[str]) -> Bounds:
 def _cmd_tune(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..control import make_controller
+    from ..control import format_gains, make_controller
     from ..metrics import json_value
     from ..plants import ActuatorChain
     from ..sim import step_response
@@ -293,8 +293,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(json_value(rec), indent=2))
         return 0
-    gains = ", ".join(f"{k} = {v:.6g}" for k, v in result.gains.items())
-    print(f"{rec['plant']}: {args.method} -> {args.controller} {gains}")
+    # The gains as --gains reads them (imrac.control.format_gains): pasted back, bit for bit.
+    print(f"{rec['plant']}: {args.method} -> {args.controller} {format_gains(result.gains)}")
     print(
         f"{args.objective.upper()} = {result.objective:.6g}"
         f"{' (saturated loop)' if args.saturate else ''}; {result.evaluations} evaluations "

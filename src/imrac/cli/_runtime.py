@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import threading
@@ -21,6 +20,7 @@ from ._common import (
     EXIT_FAULT,
     UsageError,
     int_arg,
+    joint_gains,
     joint_model_args,
     number_arg,
     record_id,
@@ -33,26 +33,6 @@ __all__ = ["add_runtime_parsers"]
 
 # 2**24 counts per revolution: beyond any encoder (a 4x-decoded 65,536-line one is 2**18).
 MAX_COUNTS_PER_REV = 2**24
-
-
-def _gains(text: str, n: int) -> dict[str, tuple[float, ...]]:
-    """``hip=5.3,19.9;knee=2.7,8.9`` -> per-joint initial gains."""
-    out: dict[str, tuple[float, ...]] = {}
-    for part in (p for p in text.split(";") if p.strip()):
-        joint, eq, vals = part.partition("=")
-        j = joint.strip().lower()
-        if not eq or j not in ("hip", "knee"):
-            raise UsageError(f"--gains: expected hip=..;knee=.., got {part!r}")
-        try:
-            values = tuple(float(v) for v in vals.split(","))
-        except ValueError:
-            raise UsageError(f"--gains {part!r}: values must be numbers") from None
-        if len(values) != n or not all(math.isfinite(v) for v in values):
-            raise UsageError(f"--gains {part!r}: {n} finite values expected")
-        out[j] = values
-    if set(out) != {"hip", "knee"}:
-        raise UsageError("--gains needs values for both hip and knee")
-    return out
 
 
 # --------------------------------------------------------------------------- imrac run
@@ -115,13 +95,12 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
         raise UsageError("--duration is shorter than one control period")
     if round(duration / dt) > 24 * 3600 * args.rate:
         raise UsageError("--duration longer than 24 h")
-    n_gains = len(PAPER_INITIAL_GAINS[family]["hip"])
     if args.gains and args.controller != "imrac-paper":
         raise UsageError(
             f"--gains sets the initial gains of imrac-paper; {args.controller} has its own "
             "(imrac: its design, --controller-file; imrac-zn: Ziegler-Nichols; mrac: zero)"
         )
-    init = _gains(args.gains, n_gains) if args.gains else None
+    init = joint_gains("--gains", args.gains, family) if args.gains else None
     kw: dict[str, Any] = {}
     if not args.plain_mit:
         # On a worn device the MIT rule runs with its robust modifications by default: the
@@ -593,7 +572,8 @@ def add_runtime_parsers(sub: Any) -> None:
     r.add_argument("--amplitude", type=number_arg("--amplitude", 0, MAX_AMPLITUDE, strict=False),
                    default=0.5, help="share of the normal range of motion")  # fmt: skip
     r.add_argument(
-        "--gains", help="initial gains of imrac-paper, e.g. hip=5.34,19.9;knee=2.77,8.92"
+        "--gains",
+        help="initial gains of imrac-paper, e.g. hip:K=5.34,Lambda=19.9;knee:K=2.77,Lambda=8.92",
     )
     r.add_argument(
         "--controller-file", help="controller file from imrac design (--controller imrac)"
