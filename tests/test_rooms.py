@@ -123,12 +123,12 @@ def test_adapters_use_the_other_packages_public_faces() -> None:
             continue
         for target, line, _func in _imports(path, package):
             parts = target.split(".")
-            if len(parts) < 3 or parts[1] == module.split(".")[1]:
+            if len(parts) < 2 or parts[1] == module.split(".")[1]:
                 continue  # the package itself, or its own modules
             checked += 1
             if any(p.startswith("_") for p in parts[2:]):
                 wrong.append(f"{module}:{line} imports {target}")
-    assert checked > 15
+    assert checked > 100  # every adapter's imports of the other packages
     assert wrong == [], "\n".join(wrong)
 
 

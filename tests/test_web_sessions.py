@@ -157,10 +157,13 @@ def test_an_estop_while_the_start_is_checked_reaches_the_new_session(
 
     checked = threading.Event()
     original = app_module._session_settings
+    calls = []
 
     def slow(*args: Any, **kwargs: Any) -> Any:
-        checked.set()
-        time.sleep(1.0)
+        calls.append(1)
+        if len(calls) == 2:  # the second start (the first makes the previous session)
+            checked.set()
+            time.sleep(1.0)
         return original(*args, **kwargs)
 
     monkeypatch.setattr(app_module, "_session_settings", slow)
@@ -176,10 +179,14 @@ def test_an_estop_while_the_start_is_checked_reaches_the_new_session(
             )
         )
         t.start()
-        assert checked.wait(30)
-        e = c.post("/api/sessions/live/estop", headers=h)
+        try:
+            assert checked.wait(30)
+            e = c.post("/api/sessions/live/estop", headers=h)
+        finally:
+            # Never leave the client with a request of another thread in flight: closing
+            # the client's portal under it does not return.
+            t.join(60)
         assert e.status_code == 200 and e.json()["state"] in ("starting", "stopping"), e.text
-        t.join(60)
         assert started["r"].status_code == 201, started["r"].text
         end = wait_end(c)
         assert end["outcome"] == "estop" and end["patient_id"] == 1, end

@@ -177,14 +177,17 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 def _cmd_excite(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..hw.device import DeviceSpecError, open_device, parse_device_spec
-    from ..hw.protocol import JOINTS
-    from ..hw.transport import LinkError
+    from ..hw import JOINTS, DeviceSpecError, LinkError, open_device, parse_device_spec
     from ..identify import ExcitationPlayer, IdentificationError, excitation_signal
     from ..metrics import json_value
-    from ..runtime.clock import probe_device_clock
-    from ..runtime.loop import ClockError, LoopConfig, run_realtime
-    from ..runtime.safety import SafetyConfig, SafetyLayer
+    from ..runtime import (
+        ClockError,
+        LoopConfig,
+        SafetyConfig,
+        SafetyLayer,
+        probe_device_clock,
+        run_realtime,
+    )
 
     try:
         parse_device_spec(args.device)

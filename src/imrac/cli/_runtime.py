@@ -46,7 +46,7 @@ _SAFETY_FLAGS = {
 
 def _safety_flag_message(exc: Exception) -> str:
     """A :class:`~imrac.runtime.safety.SafetyError` in the words of the flag that caused it."""
-    from ..runtime.safety import SAFETY_RANGES
+    from ..runtime import SAFETY_RANGES
 
     text = str(exc)
     for name, (flag, scale, unit) in _SAFETY_FLAGS.items():
@@ -71,8 +71,8 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
         exercise_references,
         plan_session,
     )
-    from ..hw.device import DeviceSpecError, parse_device_spec
-    from ..runtime.safety import SafetyConfig, SafetyError
+    from ..hw import DeviceSpecError, parse_device_spec
+    from ..runtime import SafetyConfig, SafetyError
     from ..trajectories import TrajectoryError
 
     try:
@@ -187,8 +187,7 @@ def _check_port_free(spec: str) -> None:
     """A serial device that does not exist or that another run holds is refused now, before
     any work, and without opening it (opening resets an Arduino: the other run would lose
     its device)."""
-    from ..hw.device import parse_device_spec
-    from ..hw.transport import port_in_use
+    from ..hw import parse_device_spec, port_in_use
 
     kind, opts = parse_device_spec(spec)
     if kind != "serial":
@@ -230,12 +229,16 @@ RECORD_MARGIN_BYTES = 4_000_000
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from ..hw.device import open_device
-    from ..hw.transport import LinkError
+    from ..hw import LinkError, open_device
     from ..metrics import json_value
-    from ..runtime.clock import probe_device_clock
-    from ..runtime.loop import ClockError, LoopConfig, gain_names, run_realtime
-    from ..runtime.safety import SafetyLayer
+    from ..runtime import (
+        ClockError,
+        LoopConfig,
+        SafetyLayer,
+        gain_names,
+        probe_device_clock,
+        run_realtime,
+    )
     from ..store import SessionRecorder, StoreError
 
     plan = _build_run(args, finish=False)
@@ -380,9 +383,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_virtual_device(args: argparse.Namespace) -> int:
-    from ..hw.firmware_model import FirmwareModel
-    from ..hw.serve import FaultInjection, PtyDevice, open_pty
-    from ..hw.virtual import VirtualExoskeleton
+    from ..hw import FaultInjection, FirmwareModel, PtyDevice, VirtualExoskeleton, open_pty
 
     if not args.pty:
         raise UsageError("virtual-device needs --pty (the only transport it serves)")
@@ -434,7 +435,7 @@ def _cmd_virtual_device(args: argparse.Namespace) -> int:
 
 def _firmware_in_the_loop(args: argparse.Namespace) -> Any:
     """``virtual-device --firmware ELF``: the real firmware in simavr, checked before start."""
-    from ..hw.avr import CATCH_UP_CYCLES, AvrHarness, FirmwareInTheLoop, HarnessError
+    from ..hw import CATCH_UP_CYCLES, AvrHarness, FirmwareInTheLoop, HarnessError
 
     elf = Path(args.firmware)
     if not elf.is_file():
@@ -467,9 +468,14 @@ def _firmware_in_the_loop(args: argparse.Namespace) -> Any:
 
 def _cmd_relay(args: argparse.Namespace) -> int:
     # The standard library and pyserial only: the relay runs on a Pi without numpy.
-    from ..hw.relay import run_relay
-    from ..hw.spec import DeviceSpecError, parse_device_spec, parse_host_port
-    from ..hw.transport import LinkError, SerialTransport
+    from ..hw import (
+        DeviceSpecError,
+        LinkError,
+        SerialTransport,
+        parse_device_spec,
+        parse_host_port,
+        run_relay,
+    )
 
     try:
         listen = parse_host_port(args.listen, lowest_port=0)

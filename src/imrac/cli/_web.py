@@ -88,7 +88,7 @@ def _devices_arg(given: list[str] | None) -> dict[str, str]:
     A serial port must be a character device that exists (a file is not a port)."""
     import stat
 
-    from ..hw.device import parse_device_spec
+    from ..hw import parse_device_spec
     from ..web import DEFAULT_DEVICES, check_devices
 
     if not given:

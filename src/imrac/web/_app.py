@@ -166,7 +166,7 @@ def check_devices(devices: Mapping[str, str]) -> dict[str, str]:
     """The server's devices ``{name: spec}``, checked: names of 1-40 letters, digits, ``_.-``
     and specifications :func:`~imrac.hw.parse_device_spec` accepts (``ValueError`` naming the
     one that is not)."""
-    from ..hw.device import DeviceSpecError, parse_device_spec
+    from ..hw import DeviceSpecError, parse_device_spec
 
     if not devices:
         raise ValueError("no device configured")
@@ -484,7 +484,7 @@ def create_app(
     def list_devices(auth: Auth) -> list[dict[str, Any]]:
         """The devices configured on the server, by name (their specifications stay on it)."""
         physio(auth[0])
-        from ..hw.device import parse_device_spec
+        from ..hw import parse_device_spec
 
         kinds = {n: parse_device_spec(spec)[0] for n, spec in device_specs.items()}
         return [{"name": n, "kind": k, "simulated": k == "virtual"} for n, k in kinds.items()]

@@ -93,7 +93,7 @@ def build_plan(settings: dict[str, Any]) -> dict[str, Any]:
         robust_options,
     )
     from ..plants import JointModel
-    from ..runtime.safety import SafetyConfig
+    from ..runtime import SafetyConfig
     from ..trajectories import RangeOfMotion
 
     rom = RangeOfMotion.from_deg(hip_deg=tuple(settings["hip_deg"]),
@@ -156,9 +156,8 @@ def _warm_imports() -> None:
 def _warm_run(controller: str, family: str) -> None:
     """Build a plan and run the loop for a few periods on a virtual device without a recorder:
     numba compiles (or loads from its cache) every kernel such a session runs."""
-    from ..hw.device import open_device
-    from ..runtime.loop import LoopConfig, run_realtime
-    from ..runtime.safety import SafetyLayer
+    from ..hw import open_device
+    from ..runtime import LoopConfig, SafetyLayer, run_realtime
 
     settings = {**_WARM_SETTINGS, "controller": controller, "family": family}
     plan = build_plan(settings)
@@ -253,9 +252,8 @@ def _run_session(
     feed: Any, done: Any, writer: Any = None,
 ) -> None:  # fmt: skip
     """One session: build, open the device, record, run; report back on ``done``."""
-    from ..hw.device import open_device
-    from ..runtime.loop import LoopConfig, gain_names, run_realtime
-    from ..runtime.safety import SafetyLayer
+    from ..hw import open_device
+    from ..runtime import LoopConfig, SafetyLayer, gain_names, run_realtime
     from ..store import SessionRecorder
 
     try:
