@@ -2,8 +2,9 @@
 
 The one place the papers' numbers are typed in (pure data: it imports nothing of imrac, so
 every room may read it).  :mod:`imrac.plants` builds its presets from the joint models,
-:mod:`imrac.tuning` and :mod:`imrac.experiments` take the printed gains from here, and
-:mod:`imrac.reproduce` compares its results with all of them.
+:mod:`imrac.experiments` takes the printed initial gains from here, :data:`PAPER_GAINS` lists
+the printed gains by preset (``imrac demo``), and :mod:`imrac.reproduce` compares its results
+with all of them.
 
 Each table is a :class:`PrintedTable`: a read-only mapping with the same keys and values as
 the printed table, and its :class:`Source` (paper, table or passage, section).  Single

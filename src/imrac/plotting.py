@@ -17,10 +17,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from .tuning import TuningResult
 
 __all__ = [
+    "campaign_figures",
     "close_figure",
     "design_figure",
     "gait_figures",
     "gait_tracking_figure",
+    "identification_figure",
     "new_figure",
     "plot_history",
     "plot_step",

@@ -1,9 +1,8 @@
-"""``imrac design`` and the controller file every other command reads (CLI adapter).
+"""``imrac design``: IMRAC designed for the user's joint models on the loop that runs, written
+as a controller file (CLI adapter).
 
-Also the on-disk cache of designs: ``--controller imrac`` with no ``--controller-file`` uses
-the design for the models and loop in use, computed once and kept under
-``$IMRAC_CACHE_DIR`` (default ``$XDG_CACHE_HOME/imrac/designs``, else
-``~/.cache/imrac/designs``), keyed by the models, the design settings and the imrac version.
+The other commands read controller files with :func:`imrac.cli._common.load_controller_file`;
+with no file, ``--controller imrac`` uses the design cache (:func:`imrac.store.cached_design`).
 """
 
 from __future__ import annotations

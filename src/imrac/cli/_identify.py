@@ -11,7 +11,7 @@ from typing import Any
 from .._choices import EXCITATION_SIGNALS, IDENTIFY_METHODS
 from .._outputs import atomic_write_text, check_output_file
 from ..defaults import SUPPLY_V
-from ._common import UsageError, number_arg, seed_arg, stop_signals
+from ._common import UsageError, number_arg, record_id, seed_arg, stop_signals
 
 __all__ = ["add_identify_parsers"]
 
@@ -89,19 +89,6 @@ def _load_data(args: argparse.Namespace) -> Any:
         if not msg.startswith(path.name):
             msg = f"{path.name}: {msg}"
         raise UsageError(msg) from None
-
-
-def _session_id(text: str) -> int:
-    """An argparse ``type`` for ``--session``: a positive record id (SQLite's 64-bit range)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--session must be an integer, got {text[:40]!r}"
-        ) from None
-    if not 1 <= v < 2**63:
-        raise argparse.ArgumentTypeError(f"--session must be a positive id, got {text[:40]!r}")
-    return v
 
 
 def _check_out(flag: str, value: str | None, suffix: str) -> Path | None:
@@ -334,7 +321,8 @@ def add_identify_parsers(sub: Any) -> None:
     """Register ``identify`` and ``excite``."""
     p = sub.add_parser("identify", help="identify b/(a1 s^3+...+a4) from voltage and angle")
     p.add_argument("--data", required=True, help="CSV (t_s,voltage_v,angle_rad|deg) or session DB")
-    p.add_argument("--session", type=_session_id, help="session id when --data is a session store")
+    p.add_argument("--session", type=record_id("--session"),
+                   help="session id when --data is a session store")  # fmt: skip
     p.add_argument("--joint", help="joint of a session (left_hip, ...; default left_hip)")
     p.add_argument("--order", type=int, default=3, help="model order (1..5)")
     p.add_argument("--fix-a1", default="0.001", help="leading coefficient, or 'free'")

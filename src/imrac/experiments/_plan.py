@@ -1,7 +1,8 @@
 """The session plan: one controller specification plus the exercise gives everything a loop
 needs — the four-joint controller for both legs, their references, the limits the safety
-layer enforces.  ``imrac run``, the web's live session and (for one leg) ``experiment gait``
-and ``campaign`` build their loops from it."""
+layer enforces.  ``imrac run`` and the web's live session build their loops from it;
+``experiment gait`` and ``campaign`` (one leg, many plants) still build their controllers
+with :func:`~imrac.experiments.joint_controllers`."""
 
 from __future__ import annotations
 

@@ -26,7 +26,7 @@ Where each part is:
 * ``_tuning_2023`` — the 2023 tuning runs (GA, PSO, Z-N, actuator-aware PSO), Figs 2, 4, 6;
 * ``_tables_2023`` — 2023 Tables 3-5, the final objective values and iterations (Figs 2, 4);
 * ``_actuator_2023`` — not in the paper: every gain set on the ±12 V 1 kHz loop;
-* ``findings_2023`` — why the 2023 objective values and Table 5 cannot follow;
+* ``_findings_2023`` — why the 2023 objective values and Table 5 cannot follow;
 * ``_walks`` — the walking experiments, their diagnostics and ME/AE/RMS tables;
 * ``_table6_2023`` — 2023 Table 6, Figs 8-11; ``_table3_2019`` — 2019 Table 3, Figs 10-12;
 * ``_claims`` — the papers' claims about their experiments, one by one;

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from ..defaults import SUPPLY_V
 from ..errors import InputError
 from ..papers import TABLE2_2019, TABLE3_2023, TABLE4_2023, WALK_DURATION_2023
 from ..tuning import PSOOptions
@@ -38,7 +39,7 @@ CONVERGED_REL = 1e-3  # "converged": best objective within 0.1 % of the final be
 # sequential samples), so the paper's 30 x 150 swarm would take ~45 s per joint.  PSO only,
 # with a larger swarm and fewer iterations; the report states it.
 SATURATED_PSO = PSOOptions(particles=48, iterations=12)
-V_MAX = 12.0
+V_MAX = SUPPLY_V  # the papers' 12 V supply (imrac.defaults)
 
 AGREES = "agrees"
 DIFFERS = "differs"

@@ -1,4 +1,4 @@
-"""Crash-safe session recording: the loop hands samples over, a writer thread commits them.
+"""Crash-safe session recording: the loop hands samples over, a writer process commits them.
 
 The control loop must never wait on a disk, so :meth:`SessionRecorder.append` only writes the
 packed sample to a pipe; a writer process commits whatever has arrived every ``commit_every_s``
