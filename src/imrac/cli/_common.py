@@ -240,7 +240,7 @@ def joint_model_args(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def joint_gains(
-    flag: str, text: str, family: str, *, what: str = "gain", nonnegative: bool = False
+    flag: str, text: str, family: str, *, what: str = "gain"
 ) -> dict[str, tuple[float, ...]]:
     """``hip:K=5.3,Lambda=19.9;knee:K=2.7,Lambda=8.9`` (the one text format of gains,
     :func:`imrac.control.parse_joint_gains`) as values per joint, in the order of the
@@ -252,11 +252,6 @@ def joint_gains(
         per_joint = parse_joint_gains(text, names, what=what)
     except ControllerError as exc:
         raise UsageError(f"{flag}: {exc}") from None
-    if nonnegative:
-        for j, g in per_joint.items():
-            bad = [n for n, v in g.items() if v < 0]
-            if bad:
-                raise UsageError(f"{flag}: {what}s must be >= 0, got {j} {bad[0]}={g[bad[0]]:g}")
     return {j: tuple(g[n] for n in names) for j, g in per_joint.items()}
 
 

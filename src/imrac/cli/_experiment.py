@@ -101,8 +101,8 @@ def build_config(args: argparse.Namespace) -> GaitExperiment:
     if args.rates:
         if args.plant not in FAMILY_GAINS:
             raise UsageError(f"--plant must be amiri2023 or amiri2019, got {args.plant!r}")
-        rates = joint_gains("--rates", args.rates, args.plant, what="adaptation rate",
-                            nonnegative=True)  # fmt: skip
+        # Syntax here; the values (finite, >= 0) where the experiment is built.
+        rates = joint_gains("--rates", args.rates, args.plant, what="adaptation rate")
     options = None
     if args.robust:
         from ..experiments import robust_options
