@@ -42,7 +42,7 @@ from ._reference import (
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["MITPD2023", "MITPID2019", "AdaptiveOptions", "MITState"]
+__all__ = ["MITPD2023", "MITPID2019", "AdaptiveOptions", "MITState", "check_rates"]
 
 # The 1/Dm filter states are [z, dz, d2z, d3z]; the sensitivities to [Kp, Ki, Kd] are
 # b [dz, z, d2z].
@@ -175,7 +175,21 @@ class MITState:
         return MITState(S, self.n_gains, self.n_model)
 
 
-def _check_positive_vector(name: str, value: ArrayLike, n: int) -> FloatArray:
+def check_rates(value: ArrayLike, n: int, name: str = "adaptation gains") -> FloatArray:
+    """The adaptation gains of an ``n``-gain law (one value for all, or ``n``), finite and
+    >= 0: the one check of them, made by the law and by whatever builds one ahead of time
+    (:class:`~imrac.experiments.GaitExperiment`).
+
+    Raises
+    ------
+    AdaptiveError
+        A wrong number of values, a non-finite or a negative value.
+
+    Examples
+    --------
+    >>> check_rates([1.0, 0.5], 2)
+    array([1. , 0.5])
+    """
     raw = np.asarray(value, dtype=float)
     if raw.size not in (1, n):
         raise AdaptiveError(f"{name}: one value or {n} values expected, got {raw.size}")
@@ -213,7 +227,7 @@ class _MITBase:
         if not np.all(np.isfinite(g0)):
             raise AdaptiveError("initial gains must be finite")
         object.__setattr__(self, "initial_gains", g0)
-        object.__setattr__(self, "rates", _check_positive_vector("adaptation gains", self.rates, n))
+        object.__setattr__(self, "rates", check_rates(self.rates, n))
         object.__setattr__(self, "dt", check_period(self.dt, AdaptiveError))
         if abs(self.reference.dt - self.dt) > 1e-12:
             raise AdaptiveError("reference model and controller have different periods")

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..adaptive._analysis import FrozenGainAnalysis, frozen_gain_analysis
-from ..adaptive._mit import AdaptiveOptions
+from ..adaptive._mit import AdaptiveOptions, check_rates
 from ..adaptive._reference import (
     AdaptiveError,
     ReferenceModel,
@@ -234,10 +234,10 @@ class GaitExperiment:
                     f"{joint}: {n_gains} adaptation gains expected for {self.family}, "
                     f"got {len(tuple(r))}"
                 )
-            if np.any(~np.isfinite(np.asarray(r, dtype=float))) or np.any(np.asarray(r) < 0):
-                raise ExperimentError(
-                    f"adaptation gains must be finite and >= 0; {joint}: {list(r)}"
-                )
+            try:
+                check_rates(r, n_gains, f"{joint} adaptation gains")
+            except AdaptiveError as exc:
+                raise ExperimentError(str(exc)) from None
 
 
 @dataclass(frozen=True)
