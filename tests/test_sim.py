@@ -411,3 +411,15 @@ def test_sampled_final_value_is_the_equilibrium_not_the_last_sample() -> None:
     assert float(r.final_value[0]) == pytest.approx(1.0, rel=1e-12)
     assert r.outputs[0, -1] < 0.99
     assert r.info().to_dict(0)["settling_time_s"] is None
+
+
+@pytest.mark.parametrize(("t_end", "dt"), [(1e9, 1e-3), (1.0, 1e-320), (1e308, 1e-308)])
+def test_a_grid_past_the_sample_limit_is_refused_before_it_is_built(
+    t_end: float, dt: float
+) -> None:
+    # The one check of a horizon and step (the CLI adds none): 10 million samples at most.
+    from imrac.sim import MAX_SAMPLES, SimulationError, sample_times
+
+    with pytest.raises(SimulationError, match=r"samples|dt"):
+        sample_times(t_end, dt)
+    assert len(sample_times(MAX_SAMPLES * 1e-3, 1e-3)) == MAX_SAMPLES + 1

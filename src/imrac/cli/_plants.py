@@ -21,9 +21,6 @@ if TYPE_CHECKING:
 
 __all__ = ["add_demo_parser", "add_plant_parsers", "parse_bounds"]
 
-# 10 million samples = 80 MB per response: far beyond any joint step (10 s at 1 ms is 10,001).
-MAX_SAMPLES = 10_000_000
-
 
 def _poles_list(resp: StepResponse, i: int) -> list[list[float]]:
     import numpy as np
@@ -88,21 +85,12 @@ def _cmd_step(args: argparse.Namespace) -> int:
 
     from ..control import make_controller, parse_gains
     from ..metrics import json_value
-    from ..sim import MAX_PROBED_DELAY, SimulationError, step_response
+    from ..sim import MAX_PROBED_DELAY, step_response
 
     plant = parse_plant(args.plant)
     gains = parse_gains(args.gains)
-    if args.t_end <= 0:
-        raise SimulationError(f"--t-end must be positive, got {args.t_end:g}")
-    if args.dt <= 0:
-        raise SimulationError(f"--dt must be positive, got {args.dt:g}")
-    if args.dt > args.t_end:
-        raise SimulationError(f"--dt {args.dt:g} s is longer than --t-end {args.t_end:g} s")
-    n_samples = args.t_end / args.dt
-    if not math.isfinite(n_samples) or n_samples > MAX_SAMPLES:
-        raise UsageError(
-            f"--t-end / --dt gives {n_samples:.3g} samples; at most {MAX_SAMPLES:,} per response"
-        )
+    # The horizon and the step (positive, dt <= t_end, a bounded number of samples) are
+    # checked once, where the response's time grid is built (imrac.sim.sample_times).
     if args.delay_samples < 0 or args.delay_samples > MAX_PROBED_DELAY:
         raise UsageError(f"--delay-samples must be between 0 and {MAX_PROBED_DELAY}")
     if args.seed is not None and not (args.sampled and args.noise_std_rad > 0):
@@ -231,12 +219,6 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     plant = parse_plant(args.plant)
     names = CONTROLLER_GAINS[args.controller]
-    if args.t_end <= 0 or args.dt <= 0:
-        raise UsageError("--t-end and --dt must be positive")
-    if args.dt > args.t_end:
-        raise UsageError(f"--dt {args.dt:g} s is longer than --t-end {args.t_end:g} s")
-    if args.t_end / args.dt > MAX_SAMPLES:
-        raise UsageError(f"--t-end / --dt gives more than {MAX_SAMPLES:,} samples")
     if args.population is not None and args.population < 2:
         raise UsageError(f"--population must be at least 2, got {args.population}")
     if args.iterations is not None and args.iterations < 1:

@@ -23,11 +23,19 @@ from ._lti import lifted_step_outputs, poly_add, poly_mul, tf_realisation, zoh
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["CRITERIA", "ClosedLoop", "SimulationError", "closed_loop", "sample_times", "step_costs"]
+__all__ = [
+    "CRITERIA", "MAX_SAMPLES", "ClosedLoop", "SimulationError", "closed_loop", "sample_times",
+    "step_costs",
+]  # fmt: skip
 
 
 class SimulationError(InputError):
     """Simulation settings that cannot be used (bad horizon or period, size mismatch)."""
+
+
+MAX_SAMPLES = 10_000_000
+"""Samples per response at most: 80 MB per plant and signal, far beyond any joint step
+(10 s at 1 ms is 10,001); a horizon or step past it is a typing error, not a simulation."""
 
 
 def sample_times(t_end: float, dt: float) -> FloatArray:
@@ -37,7 +45,11 @@ def sample_times(t_end: float, dt: float) -> FloatArray:
         raise SimulationError(f"horizon t_end must be positive, got {t_end!r}")
     if dt > t_end:
         raise SimulationError(f"time step dt = {dt:g} s is longer than the horizon {t_end:g} s")
-    n = int(np.floor(t_end / dt + 1e-6)) + 1
+    ratio = t_end / dt
+    if not (np.isfinite(ratio) and ratio <= MAX_SAMPLES):
+        raise SimulationError(f"horizon t_end / time step dt gives {ratio:.3g} samples; at most "
+                              f"{MAX_SAMPLES:,} per response")  # fmt: skip
+    n = int(np.floor(ratio + 1e-6)) + 1
     return np.arange(n, dtype=np.float64) * dt
 
 
