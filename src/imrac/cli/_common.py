@@ -28,10 +28,10 @@ if TYPE_CHECKING:
     from ..plants import JointModel
 
 __all__ = [
-    "EXIT_FAULT", "EXIT_USAGE", "MAX_FILE_BYTES", "UsageError", "design_progress", "int_arg",
-    "joint_gains", "joint_model_args", "load_controller_file", "load_model_file", "number_arg",
-    "parse_plant", "read_small_text", "record_id", "seed_arg", "shown", "stop_signals",
-    "with_design",
+    "EXIT_FAULT", "EXIT_USAGE", "MAX_FILE_BYTES", "UsageError", "design_progress",
+    "existing_db", "int_arg", "joint_gains", "joint_model_args", "load_controller_file",
+    "load_model_file", "number_arg", "parse_plant", "read_small_text", "record_id", "seed_arg",
+    "shown", "stop_signals", "with_design",
 ]  # fmt: skip
 
 
@@ -253,6 +253,25 @@ def joint_gains(
     except ControllerError as exc:
         raise UsageError(f"{flag}: {exc}") from None
     return {j: tuple(g[n] for n in names) for j, g in per_joint.items()}
+
+
+def existing_db(db: str, hint: str = "") -> str:
+    """A reading command's ``--db``: an SQLite file must already be a database (opening an
+    empty or foreign file would make it one: reading never creates); a database URL is left
+    to the store.  ``hint`` ends the message (where a database comes from)."""
+    if "://" in db and not db.startswith("sqlite:///"):
+        return db
+    path = Path(db[len("sqlite:///") :] if db.startswith("sqlite:///") else db)
+    if not path.is_file():
+        raise UsageError(f"--db {shown(str(path))} is no database file{hint}")
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(16)
+    except OSError as exc:
+        raise UsageError(f"--db {shown(str(path))}: {exc.strerror or exc}") from None
+    if head != b"SQLite format 3\x00":
+        raise UsageError(f"--db {shown(str(path))} is no database (not an SQLite file){hint}")
+    return db
 
 
 # --------------------------------------- controller files (--controller-file) and the design cache

@@ -19,6 +19,7 @@ from ..defaults import MAX_AMPLITUDE
 from ._common import (
     EXIT_FAULT,
     UsageError,
+    existing_db,
     int_arg,
     joint_gains,
     joint_model_args,
@@ -513,7 +514,7 @@ def _cmd_sessions(args: argparse.Namespace) -> int:
     from ..metrics import json_value
     from ..store import StoreError, list_sessions
 
-    _existing_db(args.db)
+    existing_db(args.db)
     try:
         rows = list_sessions(args.db)
     except StoreError as exc:
@@ -530,28 +531,11 @@ def _cmd_sessions(args: argparse.Namespace) -> int:
     return 0
 
 
-def _existing_db(db: str) -> None:
-    """A reader's ``--db``: an SQLite file must already be a database (opening an empty or
-    foreign file would make it one: reading never creates)."""
-    if "://" in db and not db.startswith("sqlite:///"):
-        return
-    path = Path(db[len("sqlite:///") :] if db.startswith("sqlite:///") else db)
-    if not path.is_file():
-        raise UsageError(f"--db {db} is not a database file")
-    try:
-        with path.open("rb") as fh:
-            head = fh.read(16)
-    except OSError as exc:
-        raise UsageError(f"--db {db}: {exc.strerror or exc}") from None
-    if head != b"SQLite format 3\x00":
-        raise UsageError(f"--db {db} is not an imrac session store (not an SQLite file)")
-
-
 def _cmd_export(args: argparse.Namespace) -> int:
     from .._outputs import OutputError, check_output_file
     from ..store import StoreError, export_session
 
-    _existing_db(args.db)
+    existing_db(args.db)
     try:
         out = check_output_file(args.out, "--out", (".csv", ".parquet"))
     except OutputError as exc:

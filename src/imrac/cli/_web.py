@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
     from ..web import User
 
-from ._common import UsageError, record_id
+from ._common import UsageError, existing_db, record_id, shown
 
 __all__ = ["add_web_parsers"]
 
@@ -177,7 +177,7 @@ def _tls_args(certfile: str | None, keyfile: str | None) -> tuple[str, str] | No
 
     for flag, path in (("--ssl-certfile", certfile), ("--ssl-keyfile", keyfile)):
         if not Path(path).is_file():
-            raise UsageError(f"{flag} {_shown(path)} is not a file")
+            raise UsageError(f"{flag} {shown(path)} is not a file")
     ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
     try:
         # An encrypted key is refused, never prompted for: the server runs unattended.
@@ -263,20 +263,10 @@ def _cmd_user_add(args: argparse.Namespace) -> int:
     return 0
 
 
-def _shown(name: str) -> str:
-    return repr(name) if len(name) <= 60 else repr(name[:57] + "...")
-
-
-def _existing_db(db: str) -> str:
+def _db_of_accounts(db: str) -> str:
     """``--db`` of a command that changes or reads accounts: the database must exist already
     (only ``user add`` creates one; a typo must not leave an empty clinic behind)."""
-    db = _db_arg(db)
-    if "://" in db and not db.startswith("sqlite:///"):
-        return db
-    path = Path(db[len("sqlite:///") :] if db.startswith("sqlite:///") else db)
-    if not path.is_file() or path.stat().st_size == 0:
-        raise UsageError(f"--db {_shown(str(path))} is no database (`imrac user add` makes one)")
-    return db
+    return existing_db(_db_arg(db), " (`imrac user add` makes one)")
 
 
 def _with_store(db: str, fn: Callable[[Session], T]) -> T:
@@ -306,7 +296,7 @@ def _user(s: Session, name: str) -> User:
 
     user = s.scalar(select(User).where(User.username == name))
     if user is None:
-        raise UsageError(f"no user {_shown(name)}")
+        raise UsageError(f"no user {shown(name)}")
     return user
 
 
@@ -329,7 +319,7 @@ def _cmd_user_list(args: argparse.Namespace) -> int:
 
     from ..web import User
 
-    db = _existing_db(args.db)
+    db = _db_of_accounts(args.db)
 
     def rows(s: Session) -> list[dict[str, Any]]:
         # Never the hashes: a listing is for reading over a shoulder.
@@ -353,7 +343,7 @@ def _cmd_user_remove(args: argparse.Namespace) -> int:
 
     from ..web import LoginAttempt, User
 
-    db = _existing_db(args.db)
+    db = _db_of_accounts(args.db)
 
     def remove(s: Session) -> str:
         user = _user(s, args.name)
@@ -362,7 +352,7 @@ def _cmd_user_remove(args: argparse.Namespace) -> int:
                                .where(User.role == "physiotherapist"))  # fmt: skip
             if physios == 1:
                 raise UsageError(
-                    f"{_shown(args.name)} is the last physiotherapist: add another one first"
+                    f"{shown(args.name)} is the last physiotherapist: add another one first"
                 )
         ended = _end_web_sessions(s, user)
         # Its failed logins too: a later account may get the same id (SQLite reuses the
@@ -381,7 +371,7 @@ def _cmd_user_remove(args: argparse.Namespace) -> int:
 def _cmd_user_passwd(args: argparse.Namespace) -> int:
     from ..web import hash_password
 
-    db = _existing_db(args.db)
+    db = _db_of_accounts(args.db)
     _with_store(db, lambda s: _user(s, args.name))  # before asking for a password
     pw = _checked_password(args)
     hashed = hash_password(pw)
@@ -403,12 +393,12 @@ def _cmd_user_passwd(args: argparse.Namespace) -> int:
 def _cmd_user_link(args: argparse.Namespace) -> int:
     from ..web import Patient
 
-    db = _existing_db(args.db)
+    db = _db_of_accounts(args.db)
 
     def link(s: Session) -> int:
         user = _user(s, args.name)
         if user.role != "patient":
-            raise UsageError(f"{_shown(args.name)} is a {user.role}: only patient accounts "
+            raise UsageError(f"{shown(args.name)} is a {user.role}: only patient accounts "
                                 "are linked")  # fmt: skip
         if s.get(Patient, args.patient_id) is None:
             raise UsageError(f"no patient {args.patient_id}")
