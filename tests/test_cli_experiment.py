@@ -53,7 +53,7 @@ def _csv(tmp_path: Path, knee_deg: float) -> Path:
     [
         (["--rates=K=-1,Lambda=1"], ">= 0"),
         (["--controllers", "mrac,lqr"], "unknown controller"),
-        (["--plant", "amiri2020"], "unknown plant family"),
+        (["--plant", "amiri2020"], "invalid choice: 'amiri2020'"),
         (["--reference-model", "1/1,-1,2"], "not stable"),
         (["--reference-model", "1,2"], "NUM/DEN"),
         (["--amplitude", "3"], "--amplitude"),

@@ -13,6 +13,8 @@ from collections.abc import Mapping
 from typing import Literal
 
 __all__ = [
+    "ADAPTIVE",
+    "CONTROLLERS",
     "CONTROLLER_GAINS",
     "CRITERIA",
     "EXCITATION_SIGNALS",
@@ -28,6 +30,10 @@ CONTROLLER_GAINS: Mapping[str, tuple[str, ...]] = {
     "pd": ("K", "Lambda"),
     "pid": ("Kp", "Ki", "Kd"),
 }
+
+# The controllers of a walk or a session, and the adaptive ones among them.
+CONTROLLERS: tuple[str, ...] = ("mrac", "imrac-zn", "imrac", "imrac-paper", "pd", "pid")
+ADAPTIVE: tuple[str, ...] = ("mrac", "imrac-zn", "imrac", "imrac-paper")
 
 # The gains of each joint-model family's adaptive law (initial gains and adaptation rates
 # are named by them): the 2023 PD law u = K(e + Λė), the 2019 PID law.

@@ -38,7 +38,8 @@ def add_experiment_parser(sub: Any) -> None:
     se = sub.add_parser("experiment", help="the papers' walking experiments (virtual exoskeleton)")
     kinds = se.add_subparsers(dest="experiment", required=True, parser_class=type(se))
     g = kinds.add_parser("gait", help="walk with MRAC / IMRAC-ZN / IMRAC / PD / PID")
-    g.add_argument("--plant", default="amiri2023", help="joint-model family: amiri2023|amiri2019")
+    g.add_argument("--plant", default="amiri2023", choices=list(FAMILY_GAINS),
+                   help="joint-model family")  # fmt: skip
     g.add_argument("--hip-model", help="hip model instead of the family's: preset, b,a1..a4, file:")
     g.add_argument("--knee-model", help="knee model instead of the family's (as --hip-model)")
     g.add_argument("--truth", choices=["nonlinear", "linear"], default="nonlinear")
@@ -85,12 +86,12 @@ def _refuse_unused(args: argparse.Namespace, controllers: tuple[str, ...]) -> No
 
 
 def build_config(args: argparse.Namespace) -> GaitExperiment:
+    """Validated settings from the command line (raises on bad input, before any work): the
+    flags' syntax here (``--amplitude`` by its type), the values where the experiment is
+    built."""
     from ..experiments import GaitExperiment, parse_controllers
     from ..trajectories import load_trajectory_csv, read_trajectory_text
 
-    """Validated settings from the command line (raises on bad input, before any work)."""
-    if not (math.isfinite(args.amplitude) and 0 <= args.amplitude <= MAX_AMPLITUDE):
-        raise UsageError(f"--amplitude must be in [0, {MAX_AMPLITUDE:g}], got {args.amplitude}")
     controllers = parse_controllers(args.controllers)
     _refuse_unused(args, controllers)
     reference = None
@@ -99,8 +100,6 @@ def build_config(args: argparse.Namespace) -> GaitExperiment:
         reference = load_trajectory_csv(text, dt=1e-3, duration_s=args.duration)
     rates = None
     if args.rates:
-        if args.plant not in FAMILY_GAINS:
-            raise UsageError(f"--plant must be amiri2023 or amiri2019, got {args.plant!r}")
         # Syntax here; the values (finite, >= 0) where the experiment is built.
         rates = joint_gains("--rates", args.rates, args.plant, what="adaptation rate")
     options = None

@@ -15,6 +15,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from .._choices import CONTROLLERS, FAMILY_GAINS
 from ..defaults import MAX_AMPLITUDE
 from ._common import (
     EXIT_FAULT,
@@ -63,8 +64,6 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
     With ``finish=False`` the controller is left to ``out["finish"]()`` (it may have to be
     designed: seconds of work that must not precede the device's own bad-input check)."""
     from ..experiments import (
-        CONTROLLERS,
-        PAPER_INITIAL_GAINS,
         Exercise,
         ExperimentError,
         GaitExperiment,
@@ -83,13 +82,7 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
     family = str(opts["family"]) if kind == "virtual" else args.family
     if args.family and kind == "virtual" and args.family != family and ":" in args.device:
         raise UsageError(f"--family {args.family} contradicts --device {args.device}")
-    family = args.family or family or "amiri2023"
-    if family not in PAPER_INITIAL_GAINS:
-        raise UsageError(f"--family must be amiri2023 or amiri2019, got {family!r}")
-    if args.controller not in CONTROLLERS:
-        raise UsageError(
-            f"--controller must be one of {', '.join(CONTROLLERS)}, got {args.controller!r}"
-        )
+    family = args.family or family or "amiri2023"  # each one checked where it was read
     dt = 1.0 / args.rate
     duration = args.duration
     if round(duration / dt) < 1:
@@ -552,9 +545,12 @@ def add_runtime_parsers(sub: Any) -> None:
     """Register the runtime commands on the ``imrac`` sub-parser collection."""
     r = sub.add_parser("run", help="real-time control of the exoskeleton (virtual or real)")
     r.add_argument("--device", required=True, help="virtual | serial:PORT[@BAUD] | tcp://HOST:PORT")
-    r.add_argument("--controller", required=True, type=str.lower,
-                   help="imrac | imrac-zn | mrac | pd | pid")  # fmt: skip
-    r.add_argument("--family", help="joint models and adaptive law: amiri2023 | amiri2019")
+    r.add_argument("--controller", required=True, type=str.lower, choices=CONTROLLERS)
+    r.add_argument(
+        "--family",
+        choices=list(FAMILY_GAINS),
+        help="joint models and adaptive law (default: the device's, else amiri2023)",
+    )
     r.add_argument("--rate", type=number_arg("--rate", 0, 10_000), default=1000.0, help="Hz")
     r.add_argument("--duration", type=number_arg("--duration", 0), default=10.0, help="s")
     r.add_argument("--trajectory", default="gait", help="gait | CSV (t_s, hip_deg, knee_deg)")
@@ -597,7 +593,7 @@ def add_runtime_parsers(sub: Any) -> None:
 
     v = sub.add_parser("virtual-device", help="the virtual exoskeleton behind a pseudo-terminal")
     v.add_argument("--pty", action="store_true", help="serve on a pty; prints its path first")
-    v.add_argument("--family", default="amiri2023", choices=["amiri2023", "amiri2019"])
+    v.add_argument("--family", default="amiri2023", choices=list(FAMILY_GAINS))
     # The simulated MCU's watchdog: up to a minute (a test rules the watchdog out with one),
     # never off; the real firmware's is compiled in (50 ms).
     v.add_argument("--watchdog-ms", type=number_arg("--watchdog-ms", 1, 60_000, strict=False),

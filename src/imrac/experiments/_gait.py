@@ -29,6 +29,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._choices import ADAPTIVE, CONTROLLERS
 from ..adaptive._analysis import FrozenGainAnalysis, frozen_gain_analysis
 from ..adaptive._mit import AdaptiveOptions, check_rates
 from ..adaptive._reference import (
@@ -54,8 +55,6 @@ from ._spec import ControllerSpec, JointSpec, SpecError
 
 FloatArray = NDArray[np.float64]
 Truth = Literal["linear", "nonlinear"]
-CONTROLLERS: tuple[str, ...] = ("mrac", "imrac-zn", "imrac", "imrac-paper", "pd", "pid")
-ADAPTIVE: tuple[str, ...] = ("mrac", "imrac-zn", "imrac", "imrac-paper")
 JOINTS: tuple[str, str] = ("hip", "knee")
 V_MAX = SUPPLY_V  # the actuator chain's saturation (imrac.defaults)
 
