@@ -56,10 +56,7 @@ def _models(args: argparse.Namespace) -> dict[str, JointModel]:
     from ..plants import preset_family
 
     models = dict(preset_family(args.plant))
-    try:
-        models.update(joint_model_args(args))
-    except UsageError as exc:
-        raise UsageError(str(exc)) from None
+    models.update(joint_model_args(args))
     return models
 
 

@@ -163,10 +163,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     except (TrajectoryError, AdaptiveError) as exc:
         raise UsageError(str(exc)) from None
 
-    try:
-        cfg = with_design(cfg, args.controller_file)
-    except UsageError as exc:
-        raise UsageError(str(exc)) from None
+    cfg = with_design(cfg, args.controller_file)
     result = run_gait_experiment(cfg)
     if args.out is not None:
         write_gait_outputs(result, Path(args.out))

@@ -104,10 +104,7 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
 
         kw["options"] = robust_options(family)
 
-    try:
-        models = joint_model_args(args)
-    except UsageError as exc:
-        raise UsageError(str(exc)) from None
+    models = joint_model_args(args)
     if models:
         kw["models"] = models
     try:
@@ -152,17 +149,13 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
     if args.controller_file is not None:
         if args.controller != "imrac":
             raise UsageError("--controller-file is the designed IMRAC: use --controller imrac")
-        try:  # the file is read and checked now, before the device is opened
-            cfg = with_design(cfg, args.controller_file)
-        except UsageError as exc:
-            raise UsageError(str(exc)) from None
+        # The file is read and checked now, before the device is opened.
+        cfg = with_design(cfg, args.controller_file)
 
     def make_plan() -> dict[str, Any]:
         try:
             spec = controller_spec(with_design(cfg, None), args.controller)
             plan = plan_session(spec, exercise)
-        except UsageError as exc:
-            raise UsageError(str(exc)) from None
         except (ExperimentError, TrajectoryError) as exc:
             raise UsageError(str(exc)) from None
         return {
