@@ -71,7 +71,9 @@ def _refuse_unused(args: argparse.Namespace, controllers: tuple[str, ...]) -> No
     from ..experiments import ADAPTIVE
 
     adaptive = set(ADAPTIVE) & set(controllers)
-    for flag, given in (("--rates", args.rates), ("--reference-model", args.reference_model),
+    # An empty value is given too (and refused where it is read), never silently dropped.
+    for flag, given in (("--rates", args.rates is not None),
+                        ("--reference-model", args.reference_model is not None),
                         ("--robust", args.robust)):  # fmt: skip
         if given and not adaptive:
             raise UsageError(
@@ -99,7 +101,7 @@ def build_config(args: argparse.Namespace) -> GaitExperiment:
         text = read_trajectory_text(args.trajectory_csv, "--trajectory-csv")
         reference = load_trajectory_csv(text, dt=1e-3, duration_s=args.duration)
     rates = None
-    if args.rates:
+    if args.rates is not None:
         # Syntax here; the values (finite, >= 0) where the experiment is built.
         rates = joint_gains("--rates", args.rates, args.plant, what="adaptation rate")
     options = None
@@ -110,7 +112,7 @@ def build_config(args: argparse.Namespace) -> GaitExperiment:
     kw: dict[str, Any] = {}
     if options is not None:
         kw["options"] = options
-    if args.reference_model:
+    if args.reference_model is not None:
         rm = args.reference_model.strip()
         kw["reference_model"] = rm if rm in ("2019", "2023") else _model(rm)
     models = joint_model_args(args)

@@ -89,12 +89,12 @@ def _build_run(args: argparse.Namespace, *, finish: bool = True) -> dict[str, An
         raise UsageError("--duration is shorter than one control period")
     if round(duration / dt) > 24 * 3600 * args.rate:
         raise UsageError("--duration longer than 24 h")
-    if args.gains and args.controller != "imrac-paper":
+    if args.gains is not None and args.controller != "imrac-paper":
         raise UsageError(
             f"--gains sets the initial gains of imrac-paper; {args.controller} has its own "
             "(imrac: its design, --controller-file; imrac-zn: Ziegler-Nichols; mrac: zero)"
         )
-    init = joint_gains("--gains", args.gains, family) if args.gains else None
+    init = None if args.gains is None else joint_gains("--gains", args.gains, family)
     kw: dict[str, Any] = {}
     if not args.plain_mit:
         # On a worn device the MIT rule runs with its robust modifications by default: the
