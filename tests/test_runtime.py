@@ -21,7 +21,7 @@ from imrac.hw.device import Device
 from imrac.hw.protocol import Command, FrameReader, Packet
 from imrac.hw.transport import LinkError, VirtualTransport
 from imrac.hw.virtual import VirtualExoskeleton
-from imrac.runtime import SafetyConfig, SafetyLayer
+from imrac.runtime import SafetyConfig, SafetyLayer, SharedFlag
 from imrac.runtime.loop import LoopConfig, RunReport, Sample, run_realtime
 from imrac.trajectories import gait_reference
 
@@ -204,8 +204,13 @@ def test_non_finite_command_is_a_fault() -> None:
     assert_limits_and_zero_after_fault(spy, t0_of(spy))
 
 
-def test_estop_request_latches_zero() -> None:
-    estop = threading.Event()
+# Another thread's request (an event) or another process's (a lock-free flag, the web's).
+FLAGS = pytest.mark.parametrize("make_flag", [threading.Event, SharedFlag])
+
+
+@FLAGS
+def test_estop_request_latches_zero(make_flag: Callable[[], Any]) -> None:
+    estop = make_flag()
     calls = {"n": 0}
 
     inner = controller()
@@ -227,8 +232,9 @@ def test_estop_request_latches_zero() -> None:
     assert_limits_and_zero_after_fault(spy, t0_of(spy) + rep.faults[0]["t_s"])
 
 
-def test_stop_request_ends_cleanly_with_motors_off() -> None:
-    stop = threading.Event()
+@FLAGS
+def test_stop_request_ends_cleanly_with_motors_off(make_flag: Callable[[], Any]) -> None:
+    stop = make_flag()
 
     inner = controller()
 

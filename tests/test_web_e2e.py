@@ -56,6 +56,14 @@ PROGRESS_TIMEOUT_MS = 90_000
 PASSWORD = "e2e-password-1"
 CONTROL_PERIOD_S = 1e-3  # imrac serve's loop at 1 kHz
 ESTOP_BUDGET_S = CONTROL_PERIOD_S + 0.050  # issue #16: one control period + 50 ms
+# When the browser sent the press's e-stop request (the first after the press: a press while
+# starting is sent again once the start returns), epoch s, from Resource Timing.
+ESTOP_SENT = (
+    "(() => { const t = window.imracLive.estopClickEpoch * 1000 - performance.timeOrigin;"
+    " const e = performance.getEntriesByType('resource').find(r =>"
+    " r.name.endsWith('/api/sessions/live/estop') && r.fetchStart >= t);"
+    " return (performance.timeOrigin + e.requestStart) / 1000; })()"
+)
 # What the 60 s measurement reads from the page: [now ms, updates, messages, seq, t_s].
 MARK = "(l => [performance.now(), l.updates, l.messages, l.seq, l.t_s])(window.imracLive)"
 
@@ -263,9 +271,10 @@ def _start(page: Any, duration_s: float) -> dict[str, Any]:
     return dict(answer)
 
 
-def _estop_latency(page: Any) -> tuple[float, float]:
-    """Press the e-stop; seconds from the press to the loop commanding zero duty, and of that
-    from the press to the server taking the request."""
+def _estop_latency(page: Any) -> tuple[float, float, float]:
+    """Press the e-stop; seconds from the press (the input event's time) to the loop commanding
+    zero duty, and of that to the browser sending the request and to the server taking it
+    (a failed budget then says where the time went)."""
     page.click("#estop")
     page.wait_for_function(
         "() => window.imracLive.estop && window.imracLive.estop.acted_epoch && window.imracLive"
@@ -276,7 +285,15 @@ def _estop_latency(page: Any) -> tuple[float, float]:
     assert live["estopClickEpoch"], live
     pressed = float(live["estopClickEpoch"])
     acted = float(live["estop"]["acted_epoch"])
-    return acted - pressed, float(live["estopResponse"]["requested_epoch"]) - pressed
+    sent = float(page.evaluate(ESTOP_SENT))
+    server = float(live["estopResponse"]["requested_epoch"])
+    return acted - pressed, sent - pressed, server - pressed
+
+
+def _latency_text(what: str, latency: tuple[float, float, float]) -> str:
+    return (f"e-stop ({what}): {latency[0] * 1e3:.1f} ms press to zero duty: "
+            f"{latency[1] * 1e3:.1f} ms press to request sent, "
+            f"{latency[2] * 1e3:.1f} ms press to server")  # fmt: skip
 
 
 def _record(db: Path, session_id: int) -> tuple[list[tuple[Any, ...]], list[tuple[Any, ...]]]:
@@ -428,10 +445,7 @@ def test_clinic(server: tuple[str, Path], both_cores_busy: None, width: int) -> 
         _no_sideways_scroll(ppage)
         _shot(ppage, f"{tag}-9-patient")
         _no_page_errors(ppage)
-    assert latency[0] <= ESTOP_BUDGET_S, (
-        f"e-stop (paused): {latency[0] * 1e3:.1f} ms press to zero duty "
-        f"({latency[1] * 1e3:.1f} ms of it press to server)"
-    )
+    assert latency[0] <= ESTOP_BUDGET_S, _latency_text("paused", latency)
     # The motors: from the period the e-stop was seen, every recorded voltage is zero.
     events, rows = _record(db, session_id)
     t_fault = next(t for t, kind, cause in events if kind == "fault" and "emergency" in cause)
@@ -442,8 +456,9 @@ def test_clinic(server: tuple[str, Path], both_cores_busy: None, width: int) -> 
 
 
 def test_estop_while_starting(server: tuple[str, Path], both_cores_busy: None) -> None:
-    """The e-stop is live while the session starts: that session ends at its first period,
-    having commanded nothing but zero."""
+    """The e-stop is live while the session starts: a session the server still saw starting
+    ends at its first period, having commanded nothing but zero; one that was already moving
+    when the press reached it stops within the budget, as when running."""
     from playwright.sync_api import expect
 
     url, db = server
@@ -467,33 +482,40 @@ def test_estop_while_starting(server: tuple[str, Path], both_cores_busy: None) -
         _shot(page, "starting-2-estopped")
         session_id = int(page.evaluate("window.imracLive.session_id"))
         # What the server found the session in when the e-stop reached it: with the standby's
-        # start-up now 0.1-0.5 s the press can land after the first period, so both branches
-        # are judged below (tests/test_web_sessions.py holds a start in `starting` and
-        # catches that state every time).
-        server_saw = page.evaluate("window.imracLive.estop && window.imracLive.estop.state")
+        # start-up 0.1-0.5 s the press can land once the session runs, so both branches are
+        # judged below (tests/test_web_sessions.py holds a start in `starting` and catches
+        # that state every time).
+        page.wait_for_function("() => window.imracLive.estopResponse", timeout=15_000)
         live = page.evaluate("window.imracLive")
+        server_saw = live["estop"] and live["estop"]["state"]
+        sent = float(page.evaluate(ESTOP_SENT))
         _no_page_errors(page)
     assert was in ("starting", "running", "stopping", "ended"), was
     assert server_saw in ("starting", "running"), server_saw
     events, rows = _record(db, session_id)
     estop = [t for t, kind, cause in events if kind == "fault" and "emergency" in cause]
     assert len(estop) == 1, events
+    # Zero from the e-stop's period on, and the run ended in that period.
+    assert all(v == 0.0 for r in rows if r[0] >= estop[0] - 1e-9 for v in r[1:])
+    assert max(r[0] for r in rows) - estop[0] < 2e-3
+    moved = any(v != 0.0 for r in rows for v in r[1:])
+    pressed = float(live["estopClickEpoch"])
+    latency = (float(live["estop"]["acted_epoch"]) - pressed, sent - pressed,
+               float(live["estopResponse"]["requested_epoch"]) - pressed)  # fmt: skip
+    (ARTIFACTS / "estop-while-starting.json").write_text(json.dumps({
+        "server_saw": server_saw, "moved": moved, "estop_t_s": estop[0],
+        "press_to_zero_duty_s": latency[0], "press_to_request_sent_s": latency[1],
+        "press_to_server_s": latency[2],
+    }))  # fmt: skip
     if server_saw == "starting":
-        # Before its first period: nothing but zero was ever commanded, the e-stop at t = 0
-        # (tests/test_web_sessions.py catches this state every time, on a fresh server).
-        assert all(v == 0.0 for r in rows for v in r[1:]), "e-stopped while starting, it moved"
+        # Before its first period: nothing but zero was ever commanded, the e-stop at t = 0.
+        assert not moved, "e-stopped while starting, it moved"
         assert estop == [0.0], events
-    else:  # running: zero from the e-stop's period on, and the run ended in that period
-        # The press to zero duty, kept as a figure: at this edge (the press while the page
-        # starts, reaching a server still busy with the start) CI measured 73 ms once, above
-        # the 51 ms the running and paused cases meet (test_live_view_60s_under_load,
-        # test_clinic); an open item of issue #16, not judged here.
-        latency = float(live["estop"]["acted_epoch"]) - float(live["estopClickEpoch"])
-        (ARTIFACTS / "estop-while-starting.json").write_text(
-            json.dumps({"server_saw": server_saw, "press_to_zero_duty_s": latency})
-        )
-        assert all(v == 0.0 for r in rows if r[0] >= estop[0] - 1e-9 for v in r[1:])
-        assert max(r[0] for r in rows) - estop[0] < 2e-3
+    elif moved:
+        # It was moving when the e-stop came: the running case's budget.
+        assert latency[0] <= ESTOP_BUDGET_S, _latency_text("starting, then running", latency)
+    # else: running on the server but nothing had moved yet (the e-stop came before the
+    # loop's first non-zero command): the duty was zero from before the press to the end.
 
 
 def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: None) -> None:
@@ -535,10 +557,7 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
     assert live["dups"] == 0 and live["received"] == len(seqs), live["dups"]
     assert seqs == list(range(1, len(seqs) + 1)), "missing or repeated samples"
     assert len(seqs) >= 60 * 20
-    assert latency[0] <= ESTOP_BUDGET_S, (
-        f"e-stop (running): {latency[0] * 1e3:.1f} ms press to zero duty "
-        f"({latency[1] * 1e3:.1f} ms of it press to server)"
-    )
+    assert latency[0] <= ESTOP_BUDGET_S, _latency_text("running", latency)
     events, rows = _record(db, int(live["session_id"]))
     t_fault = next(t for t, kind, cause in events if kind == "fault" and "emergency" in cause)
     assert all(v == 0.0 for r in rows if r[0] >= t_fault - 1e-9 for v in r[1:])

@@ -23,7 +23,6 @@ from __future__ import annotations
 import gc
 import math
 import sys
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -46,6 +45,7 @@ from .clock import (
     check_pace,
     device_clock_serves,
 )
+from .flag import Flag
 from .safety import Fault, SafetyLayer
 
 FloatArray = NDArray[np.float64]
@@ -244,8 +244,8 @@ def run_realtime(
     *,
     clock: LoopClock | None = None,
     recorder: Recorder | None = None,
-    stop: threading.Event | None = None,
-    estop: threading.Event | None = None,
+    stop: Flag | None = None,
+    estop: Flag | None = None,
     on_sample: Callable[[Sample], None] | None = None,
     on_start: Callable[[float], None] | None = None,
 ) -> RunReport:
@@ -268,9 +268,10 @@ def run_realtime(
         A clock to use instead (e.g. a test's fake clock): overrides ``config.clock``.
     recorder : Recorder, optional
         Receives every sample and event.
-    stop, estop : threading.Event, optional
-        Set by a signal handler or another thread: ``stop`` ends the run normally (motors to
-        zero), ``estop`` latches an emergency stop.
+    stop, estop : Flag, optional
+        Read once a period, set by a signal handler, another thread (a ``threading.Event``)
+        or another process (a :class:`~imrac.runtime.SharedFlag`): ``stop`` ends the run
+        normally (motors to zero), ``estop`` latches an emergency stop.
     on_sample : callable, optional
         Called with each :class:`Sample` (live plots).
     on_start : callable, optional

@@ -47,6 +47,15 @@ DEVICE_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,39}$"
 DEFAULT_DEVICES = {"virtual": "virtual"}
 RECORD_NUMBER = r"^[A-Za-z0-9][A-Za-z0-9/._-]*$"
 STREAM_S = 20.0  # a live stream's length; the browser reconnects where it left off
+ESTOP_TRUST_S = 30.0
+"""How long the e-stop trusts a login the store confirmed, without asking it again.
+
+Every other request, and every reconnect of an open page's live stream (at least one each
+:data:`STREAM_S`), confirms its login in the store; the e-stop takes that answer rather than
+pay for two key lookups of its own (2-4 ms of CPU beside ``stress-ng --cpu 2``, of its
+51 ms budget).  A login ended in this server (log out, expiry) is refused at once; one
+removed behind its back (``imrac user remove`` or ``passwd`` from another process) can still
+stop the exoskeleton, and only stop it, for up to this long."""
 _PENDING = object()
 
 
@@ -234,26 +243,60 @@ def create_app(
 
     DB = Annotated[Session, Depends(dbs)]
 
-    def current_user(
-        s: DB, imrac_session: Annotated[str | None, Cookie()] = None
-    ) -> tuple[User, WebSession]:
-        if not imrac_session:
+    # Logins the store confirmed: token -> (when, account, CSRF token, expiry); read by the
+    # e-stop alone (ESTOP_TRUST_S).  Plain dict operations: atomic under the GIL.
+    confirmed: dict[str, tuple[float, User, str, float]] = {}
+
+    def logged_in(s: Session, token: str | None) -> tuple[User, WebSession]:
+        """The account of a session cookie (401 if none, expired or unknown)."""
+        if not token:
             raise HTTPException(401, "not logged in")
-        ws = s.get(WebSession, imrac_session)
+        ws = s.get(WebSession, token)
         if ws is None or ws.expires_at < time.time():
+            confirmed.pop(token, None)
             raise HTTPException(401, "session expired: log in again")
         user = s.get(User, ws.user_id)
         if user is None:
+            confirmed.pop(token, None)
             raise HTTPException(401, "unknown account")
+        confirm(user, ws)
         return user, ws
+
+    def confirm(user: User, ws: WebSession) -> None:
+        now = time.monotonic()
+        if ws.token not in confirmed:  # a new entry: forget those no request has confirmed
+            for k in [k for k, v in confirmed.items() if now - v[0] >= ESTOP_TRUST_S]:
+                confirmed.pop(k, None)
+        confirmed[ws.token] = (now, user, ws.csrf, ws.expires_at)
+
+    def checked_csrf(ws: WebSession | str, token: str | None) -> None:
+        expected = ws if isinstance(ws, str) else ws.csrf
+        if not token or not secrets.compare_digest(token, expected):
+            raise HTTPException(403, "missing or wrong CSRF token")
+
+    def estop_user(token: str | None, csrf_token: str | None) -> User:
+        """Who presses the e-stop: a login confirmed within ``ESTOP_TRUST_S``, else the
+        store asked (on the event loop: the lookups block it for under a millisecond)."""
+        hit = confirmed.get(token) if token else None
+        if (hit is not None and time.monotonic() - hit[0] < ESTOP_TRUST_S
+                and hit[3] >= time.time()):  # fmt: skip
+            checked_csrf(hit[2], csrf_token)
+            return hit[1]
+        with make_session() as s:
+            user, ws = logged_in(s, token)
+            checked_csrf(ws, csrf_token)
+        return user
+
+    def current_user(
+        s: DB, imrac_session: Annotated[str | None, Cookie()] = None
+    ) -> tuple[User, WebSession]:
+        return logged_in(s, imrac_session)
 
     Auth = Annotated[tuple[User, WebSession], Depends(current_user)]
 
     def csrf(auth: Auth, x_csrf_token: Annotated[str | None, Header()] = None) -> User:
-        user, ws = auth
-        if not x_csrf_token or not secrets.compare_digest(x_csrf_token, ws.csrf):
-            raise HTTPException(403, "missing or wrong CSRF token")
-        return user
+        checked_csrf(auth[1], x_csrf_token)
+        return auth[0]
 
     Mutating = Annotated[User, Depends(csrf)]
 
@@ -306,6 +349,7 @@ def create_app(
         )  # fmt: skip
         s.add(ws)
         s.commit()
+        confirm(user, ws)
         # Secure over HTTPS: the scheme is the connection's, or a trusted proxy's
         # X-Forwarded-Proto (uvicorn's proxy headers, only with --trusted-proxy).
         secure = secure_cookies or request.url.scheme == "https"
@@ -319,6 +363,7 @@ def create_app(
                ) -> dict[str, str]:  # fmt: skip
         s.execute(delete(WebSession).where(WebSession.token == auth[1].token))
         s.commit()
+        confirmed.pop(auth[1].token, None)
         response.delete_cookie(COOKIE, path="/", httponly=True, samesite="strict",
                                secure=secure_cookies or request.url.scheme == "https")  # fmt: skip
         return {"status": "logged out"}
@@ -557,9 +602,17 @@ def create_app(
         return cur
 
     @app.post("/api/sessions/live/estop")
-    def emergency_stop(user: Mutating) -> dict[str, Any]:
+    async def emergency_stop(
+        imrac_session: Annotated[str | None, Cookie()] = None,
+        x_csrf_token: Annotated[str | None, Header()] = None,
+    ) -> dict[str, Any]:
         # Physiotherapists may stop any session and patients their own, in every state
         # (a session still starting included); only physiotherapists may start one.
+        # On the event loop itself, with no dependency: each of the other endpoints'
+        # dependencies and handlers is a trip through the thread pool, which beside
+        # `stress-ng --cpu 2` cost the e-stop 8-20 ms of its 51 ms budget
+        # (docs/performance.md, "The e-stop's path").
+        user = estop_user(imrac_session, x_csrf_token)
         cur = _controls(user)
         cur.emergency_stop(by=f"{user.role} {user.username!r}")
         at = (

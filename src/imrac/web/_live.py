@@ -342,8 +342,12 @@ class _Worker:
     event or queue reaches a child only when the child is started)."""
 
     def __init__(self, warm: bool) -> None:
+        from ..runtime import SharedFlag
+
         ctx = multiprocessing.get_context("spawn")
-        self.events: dict[str, Any] = {k: ctx.Event() for k in ("stop", "estop", "paused")}
+        # Lock-free flags, not multiprocessing events: the loop reads all three every period,
+        # and an e-stop must never wait for a lock the loop holds (imrac.runtime.flag).
+        self.events: dict[str, Any] = {k: SharedFlag(ctx) for k in ("stop", "estop", "paused")}
         self.feed: Any = ctx.Queue(maxsize=5000)
         self.done: Any = ctx.Queue()
         self.jobs: Any = ctx.Queue()

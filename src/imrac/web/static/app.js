@@ -282,7 +282,9 @@ function emergencyStop(ev) {
   if (ev.type === "click" && now - estopSentAt < 1000) return; // the click after its own press
   if (ev.type !== "repeat") {  // a repeat keeps the press's time (the latency is the press's)
     estopSentAt = now;
-    live.estopClickEpoch = (performance.timeOrigin + now) / 1000;
+    // The press is the input event's own time: what the page took to run this handler
+    // counts against the e-stop's budget too.
+    live.estopClickEpoch = (performance.timeOrigin + Math.min(ev.timeStamp, now)) / 1000;
   }
   fetch("/api/sessions/live/estop", { method: "POST", credentials: "same-origin", headers: { "X-CSRF-Token": csrf || "" } })
     .then(async (r) => {
