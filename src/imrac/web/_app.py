@@ -23,7 +23,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any
 
-import numpy as np
 from fastapi import Cookie, Depends, FastAPI, Header, HTTPException, Query, Request, Response
 from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
@@ -35,6 +34,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from ..store import StoreError, engine_for, list_sessions, load_session, write_session
 from ._auth import LoginThrottle, SecurityHeaders, address_key
 from ._history import PLAIN_OUTCOME, summarize
+from ._jobs import Jobs, campaign_job, design_job, tune_job
 from ._live import LiveSession
 from ._models import Design, Patient, User, WebSession
 
@@ -213,6 +213,7 @@ def create_app(
     @contextlib.asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         yield
+        jobs.close()
         # Close the pooled connections (PostgreSQL drivers complain about leaked ones).
         engine.dispose()
 
@@ -233,7 +234,7 @@ def create_app(
         return JSONResponse(status_code=422, content={"detail": errors})
 
     live: dict[str, LiveSession | None] = {"current": None}
-    jobs: dict[int, dict[str, Any]] = {}
+    jobs = Jobs()
     lock = threading.Lock()
     static = Path(str(resources.files("imrac.web") / "static"))
 
@@ -496,7 +497,7 @@ def create_app(
         physio(user)
         p = visible_patient(s, user, patient_id)
         from .. import __version__
-        from ..experiments import DesignSettings, GaitExperiment, design_controller, design_settings
+        from ..experiments import DesignSettings, GaitExperiment, design_settings
 
         models, body_record = patient_models(p, body.family)
         cfg = GaitExperiment(family=body.family, dt=1.0 / rate_hz, stride_s=body.stride_s,
@@ -505,17 +506,13 @@ def create_app(
             design_settings(cfg), method=body.method, seed=body.seed
         )
 
-        def run(job: dict[str, Any]) -> dict[str, Any]:
-            def progress(msg: str) -> None:
-                job["message"] = msg
-
-            spec = design_controller(models, settings, version=__version__,
-                                     progress=progress).spec  # fmt: skip
-            spec = dataclasses.replace(spec, provenance={**spec.provenance, "body": body_record})
+        def stored(spec: Any) -> dict[str, Any]:
             with make_session() as s2:
                 return store_design(s2, patient_id, spec, body.name)
 
-        job_id = background("design", {**body.model_dump(), "patient_id": patient_id}, None, run)
+        job_id = jobs.start("design", {**body.model_dump(), "patient_id": patient_id}, None,
+                            design_job, (models, settings, __version__, body_record),
+                            on_done=stored)  # fmt: skip
         return {"job_id": job_id, "status": "running"}
 
     # --------------------------------------------------------------- sessions
@@ -747,72 +744,36 @@ def create_app(
 
     # ----------------------------------------------------------------- tuning
 
-    job_lock = threading.Lock()
-
-    def background(kind: str, settings: dict[str, Any], total: int | None, fn: Any) -> int:
-        """Run ``fn(job)`` in a thread; it sets ``job["result"]`` and updates ``done``."""
-        with job_lock:
-            job_id = len(jobs) + 1
-            job: dict[str, Any] = {
-                "id": job_id, "kind": kind, "status": "running", "done": 0, "total": total,
-                "settings": settings, "result": None, "error": None,
-            }  # fmt: skip
-            jobs[job_id] = job
-
-        def work() -> None:
-            try:
-                job["result"] = fn(job)
-                job["status"] = "done"
-            except ValueError as exc:  # TuningError, CampaignError: bad settings
-                job["error"], job["status"] = str(exc), "error"
-
-        threading.Thread(target=work, daemon=True, name=f"imrac-{kind}-{job_id}").start()
-        return job_id
-
     @app.post("/api/tune", status_code=202)
     def start_tuning(body: TuneIn, user: Mutating) -> dict[str, Any]:
         physio(user)
         from ..plants import PRESETS
-        from ..tuning import tune
 
         if body.plant not in PRESETS:
             raise HTTPException(422, f"unknown plant {body.plant!r}; known: {', '.join(PRESETS)}")
-
-        def run(job: dict[str, Any]) -> dict[str, Any]:
-            def progress(done: int, total: int | None) -> None:
-                job["done"], job["total"] = done, total
-
-            r = tune(body.plant, body.method, controller=body.controller,  # type: ignore[arg-type]
-                     saturate=body.saturate, rng=np.random.default_rng(body.seed),
-                     progress=progress)  # fmt: skip
-            return {"gains": r.gains, "objective": r.objective, "wall_s": r.wall_time_s}
-
-        return {"job_id": background("tune", body.model_dump(), None, run), "status": "running"}
+        settings = body.model_dump()
+        return {"job_id": jobs.start("tune", settings, None, tune_job, (settings,)),
+                "status": "running"}  # fmt: skip
 
     @app.post("/api/campaign", status_code=202)
     def start_campaign(body: CampaignIn, user: Mutating) -> dict[str, Any]:
         physio(user)
-        from ..campaign import CampaignSpec, run_campaign
+        from ..campaign import CampaignSpec
 
         spec = CampaignSpec(family=body.family, n_plants=body.n_plants, perturb=body.perturb,
                             duration_s=body.duration_s, seed=body.seed, target=body.target,
                             chunk=max(10, body.n_plants // 10))  # fmt: skip
 
-        def run(job: dict[str, Any]) -> dict[str, Any]:
-            def chunk_done(_i: int) -> None:
-                job["done"] += 1
-
-            return run_campaign(spec, progress=None, on_chunk=chunk_done).to_dict()
-
-        job_id = background("campaign", body.model_dump(), spec.n_chunks, run)
+        job_id = jobs.start("campaign", body.model_dump(), spec.n_chunks, campaign_job, (spec,))
         return {"job_id": job_id, "status": "running"}
 
     @app.get("/api/jobs/{job_id}")
     def job_state(job_id: Id, auth: Auth) -> dict[str, Any]:
         physio(auth[0])
-        if job_id not in jobs:
+        job = jobs.get(job_id)
+        if job is None:
             raise HTTPException(404, f"no job {job_id}")
-        return dict(jobs[job_id])
+        return job
 
     @app.get("/api/sessions")
     def sessions(
