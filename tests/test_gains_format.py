@@ -100,3 +100,15 @@ def test_rates_for_both_joints_equal_the_same_rates_per_joint(
     default = _gait(capsys)
     assert both == per_joint
     assert both != default  # the rates reached the law (the defaults are 1, 1)
+
+
+def test_the_families_named_for_the_command_line_are_the_walks_families() -> None:
+    # Two tables written apart (the CLI's, importable without numpy, and the walk's): the
+    # same families, each with as many gain names as its paper's initial gains per joint.
+    from imrac._choices import FAMILY_GAINS
+    from imrac.experiments import PAPER_INITIAL_GAINS
+
+    assert set(FAMILY_GAINS) == set(PAPER_INITIAL_GAINS)
+    for family, names in FAMILY_GAINS.items():
+        for joint, gains in PAPER_INITIAL_GAINS[family].items():
+            assert len(gains) == len(names), (family, joint)

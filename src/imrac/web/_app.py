@@ -266,8 +266,10 @@ def create_app(
     def confirm(user: User, ws: WebSession) -> None:
         now = time.monotonic()
         if ws.token not in confirmed:  # a new entry: forget those no request has confirmed
-            for k in [k for k, v in confirmed.items() if now - v[0] >= ESTOP_TRUST_S]:
-                confirmed.pop(k, None)
+            # list() copies in one step: another request's thread may add an entry meanwhile.
+            for k, v in list(confirmed.items()):
+                if now - v[0] >= ESTOP_TRUST_S:
+                    confirmed.pop(k, None)
         confirmed[ws.token] = (now, user, ws.csrf, ws.expires_at)
 
     def checked_csrf(ws: WebSession | str, token: str | None) -> None:

@@ -4,9 +4,10 @@ of its own, below the server and the control loop in priority.
 In a thread of the server a job held the server's GIL for the length of each numba or numpy
 call: an e-stop's request waited behind it.  Measured beside ``stress-ng --cpu 2`` with a
 design computing in the server: 15-69 ms from press to zero duty, 2 of 5 presses over the
-51 ms budget; in a process of its own, 10-24 ms (docs/performance.md, "The e-stop's path").  A job's process shares nothing with
-the server but a queue, and runs at :data:`JOB_NICE`: the loop and the e-stop's request come
-first, on any machine (lowering one's own priority needs no privilege).
+51 ms budget; in a process of its own, 10-24 ms (docs/performance.md, "The e-stop's path").
+A job's process shares nothing with the server but a queue, and runs at :data:`JOB_NICE`:
+the loop and the e-stop's request come first, on any machine (lowering one's own priority
+needs no privilege).
 """
 
 from __future__ import annotations
