@@ -204,11 +204,16 @@ def _no_page_errors(page: Any) -> None:
     assert not bad, bad
 
 
-def _shot(page: Any, name: str) -> None:
+def _shot(page: Any, name: str, full_page: bool = True) -> None:
     # The page redraws only the plots on screen (they come up to date as they scroll into
     # view); a full-page screenshot shows them all, so all are drawn first.
-    page.evaluate("window.imracDrawAll && window.imracDrawAll()")
-    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
+    if full_page:
+        page.evaluate("window.imracDrawAll && window.imracDrawAll()")
+    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=full_page)
+    # The drawing and raster the shot caused (every plot, the whole page) are the test's work,
+    # not the page's: let the renderer finish them (two frames) before the next press, whose
+    # time is measured.
+    page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
 
 
 def _no_sideways_scroll(page: Any) -> None:
@@ -470,7 +475,10 @@ def test_estop_while_starting(server: tuple[str, Path], both_cores_busy: None) -
         page.click("#start")
         expect(page.locator("#start")).to_be_disabled()
         expect(page.locator("#session-state")).to_have_attribute("data-state", "starting")
-        _shot(page, "starting-1-before-estop")
+        # The screen a clinician sees (the state bar, Start disabled, the e-stop), not the
+        # whole page: the plots have no data yet, and drawing them all is work the press
+        # would queue behind.
+        _shot(page, "starting-1-before-estop", full_page=False)
         page.click("#estop")
         was = _state(page)  # the page's view when the press went out: a session, not idle
         _wait_state(page, "ended", STARTUP_TIMEOUT_MS + PROGRESS_TIMEOUT_MS)
