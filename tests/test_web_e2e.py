@@ -182,10 +182,11 @@ def _browser() -> Iterator[Any]:
     # No GPU here: by default headless Chromium emulates one (SwiftShader, in its GPU process)
     # and the page's canvas draws go through it.  Beside `stress-ng --cpu 2` the page's main
     # thread then froze for 0.3-1.9 s at a time (3 of 4 probes of 65 s: frames, a 5 ms timer
-    # and message handling stopped together, the JS heap at 4.5-9 MB, no steal time): the
-    # cause of the 60 s test's dips to 14.8-19 updates/s.  With the GPU off the canvas is
-    # drawn in the renderer, as software rendering is done on a machine without a GPU (a
-    # clinic's tablet has one): 2 probes, no freeze.
+    # and message handling stopped together, the JS heap at 4.5-9 MB, no steal time), with the
+    # 60 s test dipping to 14.8-19 updates/s.  With the GPU off the canvas is drawn in the
+    # renderer, as software rendering is done on a machine without a GPU (a clinic's tablet has
+    # one): 2 probes, no freeze; one CI run since still had a window at 20.0 updates/s, so this
+    # is a suspected part of the cause, not a proven one (issue #16).
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=[
             "--no-sandbox", "--disable-gpu", "--disable-accelerated-2d-canvas",
