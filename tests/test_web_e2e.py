@@ -93,6 +93,20 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _python_niceness_below(pid: int) -> dict[int, int]:
+    """The niceness of every Python process below ``pid``: the server, its session process and
+    writer (not Chromium, which sets its own threads' priorities)."""
+    out = {}
+    for c in _descendants(pid):
+        try:
+            exe = Path(f"/proc/{c}/cmdline").read_bytes().split(b"\0")[0]
+            if b"python" in exe:
+                out[c] = os.getpriority(os.PRIO_PROCESS, c)
+        except (OSError, ProcessLookupError):
+            continue
+    return out
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -179,18 +193,12 @@ def _browser() -> Iterator[Any]:
 
     assert Path(CHROMIUM).exists(), "Debian's chromium is needed (scripts/test installs it)"
     ARTIFACTS.mkdir(exist_ok=True)
-    # No GPU here: by default headless Chromium emulates one (SwiftShader, in its GPU process)
-    # and the page's canvas draws go through it.  Beside `stress-ng --cpu 2` the page's main
-    # thread then froze for 0.3-1.9 s at a time (3 of 4 probes of 65 s: frames, a 5 ms timer
-    # and message handling stopped together, the JS heap at 4.5-9 MB, no steal time), with the
-    # 60 s test dipping to 14.8-19 updates/s.  With the GPU off the canvas is drawn in the
-    # renderer, as software rendering is done on a machine without a GPU (a clinic's tablet has
-    # one): 2 probes, no freeze; one CI run since still had a window at 20.0 updates/s, so this
-    # is a suspected part of the cause, not a proven one (issue #16).
+    # Chromium as shipped (headless, its emulated GPU).  The live view's freezes of 0.3-6.5 s
+    # beside `stress-ng --cpu 2` were not the GPU's: they came from `imrac serve` taking nice
+    # -10 (docs/performance.md, "The live view's freezes"); turning the GPU off (an earlier
+    # attempt here) only made them rarer.
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=[
-            "--no-sandbox", "--disable-gpu", "--disable-accelerated-2d-canvas",
-            "--disable-gpu-rasterization"])  # fmt: skip
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
         try:
             yield browser
         finally:
@@ -546,6 +554,12 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
         _start(page, 80)
         _wait_state(page, "running", STARTUP_TIMEOUT_MS)
         page.wait_for_function("() => window.imracLive.n > 5", timeout=PROGRESS_TIMEOUT_MS)
+        # The server and the session's loop keep the niceness they were started with: at nice
+        # -10 they starved this browser for seconds (docs/performance.md, "The live view's
+        # freezes").
+        ours = os.getpriority(os.PRIO_PROCESS, 0)
+        niceness = _python_niceness_below(os.getpid())
+        assert len(niceness) >= 3 and set(niceness.values()) == {ours}, niceness
         marks = []
         for _ in range(7):  # 0, 10, ..., 60 s
             marks.append(page.evaluate(MARK))

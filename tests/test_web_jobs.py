@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 from typing import Any
 
 from imrac.web._jobs import JOB_NICE, Jobs
+
+from .test_web_auth import serving
 
 
 def _where(*, progress: Any) -> dict[str, int]:
@@ -79,3 +82,24 @@ def test_close_ends_the_jobs_still_running() -> None:
     jobs.close()
     assert all(not p.is_alive() for p in procs)
     assert _ended(jobs, job_id)["status"] == "error"
+
+
+def test_the_server_keeps_the_niceness_it_was_started_with(tmp_path: Path) -> None:
+    """`imrac serve` no longer lowers its niceness (it took -10 where allowed, as root): beside
+    a busy machine that starved the clinician's browser for seconds (docs/performance.md,
+    "The live view's freezes").  Run as root this fails on the old code."""
+    ours = os.getpriority(os.PRIO_PROCESS, 0)
+    with serving(str(tmp_path / "n.db")) as port:
+        servers = [
+            int(d.name) for d in Path("/proc").iterdir() if d.name.isdigit()
+            and _cmdline(d).count(str(port).encode()) and b"serve" in _cmdline(d)
+        ]  # fmt: skip
+        assert len(servers) == 1, servers
+        assert os.getpriority(os.PRIO_PROCESS, servers[0]) == ours
+
+
+def _cmdline(proc: Path) -> bytes:
+    try:
+        return (proc / "cmdline").read_bytes()
+    except OSError:
+        return b""

@@ -149,11 +149,6 @@ def _cmd_serve(args: argparse.Namespace) -> int:
                              secure_cookies=args.secure_cookies or tls is not None)  # fmt: skip
     except Exception as exc:  # an unreachable server, a locked or corrupt file
         raise _store_error(db, exc) from None
-    from ..web import prefer_cpu
-
-    # Before other work of this machine where the system allows it (root): under load an
-    # e-stop's request is handled first (docs/web.md, "E-stop timing").
-    prefer_cpu()
     # uvicorn by default believes X-Forwarded-For and X-Forwarded-Proto from 127.0.0.1 (or
     # $FORWARDED_ALLOW_IPS): any local process, or a client that reaches the server through a
     # local tunnel, would pick its own address for the login throttle.  Forwarded headers

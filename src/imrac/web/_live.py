@@ -36,24 +36,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["prefer_cpu"]
+__all__: list[str] = []
 
 FEED_PERIOD_S = 0.04  # 25 Hz to the browser
-
-
-PREFERRED_NICE = -10
-"""The niceness the server and a session's loop take when the system allows it (root or
-CAP_SYS_NICE): under load the e-stop's path, the HTTP request and the loop's next period, is
-then served before background work."""
-
-
-def prefer_cpu(nice: int = PREFERRED_NICE) -> bool:
-    """Lower this process's niceness to ``nice`` if permitted; True if it did."""
-    try:
-        os.setpriority(os.PRIO_PROCESS, 0, nice)
-    except (PermissionError, OSError):
-        return False
-    return True
 
 
 class Pausable:
@@ -238,7 +223,10 @@ def _session_main(
     with lock:
         in_session[0] = True
     signal.signal(signal.SIGINT, interrupt)
-    prefer_cpu()  # the control loop before any other work of the machine, where allowed
+    # The loop keeps the niceness it was started with.  Taking nice -10 (as root) starved the
+    # browser beside it instead: with the kernel's autogroups, a 1 kHz loop and the server at
+    # -10 sharing a session with `stress-ng --cpu 2` left Chromium's renderer unscheduled for
+    # 0.7-6.5 s at a time on a 2-core machine (docs/performance.md, "The live view's freezes").
     settings, db = msg
     try:
         _run_session(settings, db, stop, estop, paused, feed, done, writer)
