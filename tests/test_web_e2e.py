@@ -107,6 +107,21 @@ def _python_niceness_below(pid: int) -> dict[int, int]:
     return out
 
 
+def _threads(pid: int) -> list[Path]:
+    try:
+        return list(Path(f"/proc/{pid}/task").iterdir())
+    except OSError:
+        return []
+
+
+def _policy(task: Path) -> int | None:
+    """A thread's scheduling policy (/proc's ``stat``, field 41), None once it is gone."""
+    try:
+        return int((task / "stat").read_text().rpartition(")")[2].split()[38])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -554,12 +569,14 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
         _start(page, 80)
         _wait_state(page, "running", STARTUP_TIMEOUT_MS)
         page.wait_for_function("() => window.imracLive.n > 5", timeout=PROGRESS_TIMEOUT_MS)
-        # The server and the session's loop keep the niceness they were started with: at nice
-        # -10 they starved this browser for seconds (docs/performance.md, "The live view's
-        # freezes").
+        # The server and the session's processes keep the niceness they were started with (at
+        # nice -10 they starved this browser for seconds: docs/performance.md, "The live
+        # view's freezes"); as root the loop's thread, and only it, is real-time.
         ours = os.getpriority(os.PRIO_PROCESS, 0)
         niceness = _python_niceness_below(os.getpid())
         assert len(niceness) >= 3 and set(niceness.values()) == {ours}, niceness
+        fifo = [t for p in niceness for t in _threads(p) if _policy(t) == os.SCHED_FIFO]
+        assert len(fifo) == (1 if os.geteuid() == 0 else 0), fifo
         marks = []
         for _ in range(7):  # 0, 10, ..., 60 s
             marks.append(page.evaluate(MARK))

@@ -87,7 +87,7 @@ def test_close_ends_the_jobs_still_running() -> None:
 def test_the_server_keeps_the_niceness_it_was_started_with(tmp_path: Path) -> None:
     """`imrac serve` no longer lowers its niceness (it took -10 where allowed, as root): beside
     a busy machine that starved the clinician's browser for seconds (docs/performance.md,
-    "The live view's freezes").  Run as root this fails on the old code."""
+    "The live view's freezes").  Run as root this fails on the code before 88385f9."""
     ours = os.getpriority(os.PRIO_PROCESS, 0)
     with serving(str(tmp_path / "n.db")) as port:
         servers = [
@@ -96,6 +96,9 @@ def test_the_server_keeps_the_niceness_it_was_started_with(tmp_path: Path) -> No
         ]  # fmt: skip
         assert len(servers) == 1, servers
         assert os.getpriority(os.PRIO_PROCESS, servers[0]) == ours
+        # and no thread of it is real-time (only a session's loop thread is, where allowed)
+        stats = [t.read_text() for t in Path(f"/proc/{servers[0]}/task").glob("*/stat")]
+        assert stats and all(st.rpartition(")")[2].split()[38] == "0" for st in stats)
 
 
 def _cmdline(proc: Path) -> bytes:

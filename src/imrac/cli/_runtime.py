@@ -222,6 +222,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         ClockError,
         LoopConfig,
         SafetyLayer,
+        enter_realtime,
         gain_names,
         probe_device_clock,
         run_realtime,
@@ -240,8 +241,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     safety = SafetyLayer(4, plan["safety"])
     if args.realtime:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
-        except (OSError, AttributeError) as exc:
+            enter_realtime()
+        except OSError as exc:
             raise UsageError(f"--realtime: cannot switch to SCHED_FIFO: {exc}") from None
     # Everything that takes time comes before the device is opened (the design, the
     # recorder's writer process): a real device's watchdog and link timeout start with it.

@@ -1,11 +1,13 @@
 """Real-time runtime: the safety layer (:mod:`imrac.runtime.safety`), the loop's clocks
 (:mod:`imrac.runtime.clock`), the fixed-rate control loop that drives a
-:class:`~imrac.hw.Device` with the simulation's controllers (:mod:`imrac.runtime.loop`) and
-the lock-free flags another process stops it with (:mod:`imrac.runtime.flag`)."""
+:class:`~imrac.hw.Device` with the simulation's controllers (:mod:`imrac.runtime.loop`), the
+lock-free flags another process stops it with (:mod:`imrac.runtime.flag`) and the loop
+thread's real-time class (:mod:`imrac.runtime.priority`)."""
 
 from .clock import ClockError, probe_device_clock
 from .flag import Flag, SharedFlag
 from .loop import LoopConfig, RunReport, Sample, gain_names, run_realtime
+from .priority import LOOP_RT_PRIORITY, enter_realtime
 from .safety import (
     SAFETY_RANGES,
     Fault,
@@ -18,6 +20,7 @@ from .safety import (
 )
 
 __all__ = [
+    "LOOP_RT_PRIORITY",
     "SAFETY_RANGES",
     "ClockError",
     "Fault",
@@ -32,6 +35,7 @@ __all__ = [
     "Sample",
     "SharedFlag",
     "Warning_",
+    "enter_realtime",
     "gain_names",
     "probe_device_clock",
     "run_realtime",

@@ -223,10 +223,13 @@ def _session_main(
     with lock:
         in_session[0] = True
     signal.signal(signal.SIGINT, interrupt)
-    # The loop keeps the niceness it was started with.  Taking nice -10 (as root) starved the
-    # browser beside it instead: with the kernel's autogroups, a 1 kHz loop and the server at
-    # -10 sharing a session with `stress-ng --cpu 2` left Chromium's renderer unscheduled for
-    # 0.7-6.5 s at a time on a 2-core machine (docs/performance.md, "The live view's freezes").
+    # The loop's thread in the real-time class where the system allows it (root or
+    # CAP_SYS_NICE), else as it is.  Not a lower niceness: nice -10 for the loop and the server
+    # starved the browser beside them for seconds (imrac.runtime.priority).
+    from ..runtime import enter_realtime
+
+    with contextlib.suppress(OSError):
+        enter_realtime()
     settings, db = msg
     try:
         _run_session(settings, db, stop, estop, paused, feed, done, writer)

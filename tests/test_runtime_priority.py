@@ -1,0 +1,87 @@
+"""The control loop's thread in the real-time class (``imrac.runtime.enter_realtime``): only the
+calling thread changes, its children start under the ordinary scheduler, and a system that
+does not allow it says so."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import threading
+from typing import Any
+
+import pytest
+
+from imrac.runtime import LOOP_RT_PRIORITY, enter_realtime
+
+ALLOWED = os.geteuid() == 0  # root (CAP_SYS_NICE alone is not looked for here)
+
+
+def _in_a_thread(fn: Any) -> Any:
+    """Run ``fn`` in a thread of its own (the test's own thread keeps its class) and return
+    what it returned, or raise what it raised."""
+    out: dict[str, Any] = {}
+
+    def body() -> None:
+        try:
+            out["value"] = fn()
+        except BaseException as exc:  # re-raised in the test's thread
+            out["error"] = exc
+
+    t = threading.Thread(target=body)
+    t.start()
+    t.join(timeout=60)
+    if "error" in out:
+        raise out["error"]
+    return out["value"]
+
+
+def _enter_and_look() -> tuple[int, int, str, int]:
+    enter_realtime()
+    child = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"],
+        capture_output=True, text=True, check=True, timeout=60,
+    )  # fmt: skip
+    return (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority,
+            child.stdout.strip(), os.sched_getscheduler(0))  # fmt: skip
+
+
+@pytest.mark.skipif(not ALLOWED, reason="SCHED_FIFO needs root; the refusal is tested instead")
+def test_the_calling_thread_enters_sched_fifo_and_its_children_do_not() -> None:
+    policy, priority, child_policy, _ = _in_a_thread(_enter_and_look)
+    # The kernel reports the reset-on-fork flag beside the policy.
+    assert policy & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
+    assert policy & os.SCHED_RESET_ON_FORK
+    assert priority == LOOP_RT_PRIORITY
+    assert int(child_policy) == os.SCHED_OTHER
+    # The test's own thread (another thread of the same process) is untouched.
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_a_system_that_does_not_allow_it_raises_oserror() -> None:
+    """Without CAP_SYS_NICE (and RLIMIT_RTPRIO 0): as root, a child with the capability
+    dropped (util-linux's setpriv); otherwise this process itself."""
+    if not ALLOWED:
+        with pytest.raises(OSError):
+            _in_a_thread(enter_realtime)
+        return
+    setpriv = shutil.which("setpriv")
+    assert setpriv is not None, "util-linux's setpriv (Debian: essential)"
+    code = (
+        "import resource; resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))\n"
+        "from imrac.runtime import enter_realtime\n"
+        "try:\n    enter_realtime()\nexcept PermissionError:\n    print('refused')\n"
+    )
+    out = subprocess.run(
+        [setpriv, "--bounding-set=-sys_nice", "--inh-caps=-sys_nice", sys.executable, "-c", code],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0 and out.stdout.strip() == "refused", (out.stdout, out.stderr)
+
+
+@pytest.mark.parametrize("bad", [0, 100, -1, 5.0, True, "50", None])
+def test_a_priority_outside_1_to_99_is_refused(bad: Any) -> None:
+    with pytest.raises(ValueError, match="1-99"):
+        _in_a_thread(lambda: enter_realtime(bad))
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
