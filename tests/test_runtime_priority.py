@@ -85,3 +85,21 @@ def test_a_priority_outside_1_to_99_is_refused(bad: Any) -> None:
     with pytest.raises(ValueError, match="1-99"):
         _in_a_thread(lambda: enter_realtime(bad))
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_imrac_run_realtime_refused_is_one_line_and_exit_2() -> None:
+    """``imrac run --realtime`` where SCHED_FIFO is not allowed: one line naming the flag, exit
+    2, before the device is opened (nothing on stdout: no run started)."""
+    cmd = [sys.executable, "-m", "imrac", "run", "--device", "virtual", "--controller", "pd",
+           "--duration", "0.05", "--realtime"]  # fmt: skip
+    if ALLOWED:
+        setpriv = shutil.which("setpriv")
+        assert setpriv is not None, "util-linux's setpriv (Debian: essential)"
+        cmd = [setpriv, "--bounding-set=-sys_nice", "--inh-caps=-sys_nice", *cmd]
+    prlimit = shutil.which("prlimit")  # RLIMIT_RTPRIO 0: no real-time priority without the cap
+    assert prlimit is not None, "util-linux's prlimit (Debian: essential)"
+    out = subprocess.run([prlimit, "--rtprio=0", *cmd], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2, (out.stdout, out.stderr)
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--realtime" in lines[0] and "SCHED_FIFO" in lines[0], lines
+    assert out.stdout == ""
