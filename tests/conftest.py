@@ -6,6 +6,7 @@ import atexit
 import os
 import shutil
 import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +22,18 @@ atexit.register(shutil.rmtree, os.environ["IMRAC_CACHE_DIR"], True)
 
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 """CI sets ``CI=true`` (``.ci/run``): there a missing service fails the run."""
+
+
+def thread_policies(pid: int) -> list[int]:
+    """The scheduling policy of each thread of process ``pid`` (``/proc``'s ``stat``, field
+    41; ``os.SCHED_OTHER`` is 0), leaving out threads that end while being read."""
+    out = []
+    for stat in Path(f"/proc/{pid}/task").glob("*/stat"):
+        try:
+            out.append(int(stat.read_text().rpartition(")")[2].split()[38]))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
 
 
 def require(available: bool, what: str, how: str) -> None:

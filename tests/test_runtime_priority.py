@@ -37,19 +37,18 @@ def _in_a_thread(fn: Any) -> Any:
     return out["value"]
 
 
-def _enter_and_look() -> tuple[int, int, str, int]:
+def _enter_and_look() -> tuple[int, int, str]:
     enter_realtime()
     child = subprocess.run(
         [sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"],
         capture_output=True, text=True, check=True, timeout=60,
     )  # fmt: skip
-    return (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority,
-            child.stdout.strip(), os.sched_getscheduler(0))  # fmt: skip
+    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority, child.stdout.strip()
 
 
 @pytest.mark.skipif(not ALLOWED, reason="SCHED_FIFO needs root; the refusal is tested instead")
 def test_the_calling_thread_enters_sched_fifo_and_its_children_do_not() -> None:
-    policy, priority, child_policy, _ = _in_a_thread(_enter_and_look)
+    policy, priority, child_policy = _in_a_thread(_enter_and_look)
     # The kernel reports the reset-on-fork flag beside the policy.
     assert policy & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
     assert policy & os.SCHED_RESET_ON_FORK
@@ -82,9 +81,12 @@ def test_a_system_that_does_not_allow_it_raises_oserror() -> None:
 
 @pytest.mark.parametrize("bad", [0, 100, -1, 5.0, True, "50", None])
 def test_a_priority_outside_1_to_99_is_refused(bad: Any) -> None:
-    with pytest.raises(ValueError, match="1-99"):
-        _in_a_thread(lambda: enter_realtime(bad))
-    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    def refused() -> int:
+        with pytest.raises(ValueError, match="1-99"):
+            enter_realtime(bad)
+        return os.sched_getscheduler(0)  # of the thread that asked: left as it was
+
+    assert _in_a_thread(refused) == os.SCHED_OTHER
 
 
 def test_imrac_run_realtime_refused_is_one_line_and_exit_2() -> None:

@@ -31,7 +31,7 @@ from typing import Any
 
 import pytest
 
-from .conftest import require
+from .conftest import require, thread_policies
 
 pytestmark = pytest.mark.browser
 
@@ -105,21 +105,6 @@ def _python_niceness_below(pid: int) -> dict[int, int]:
         except (OSError, ProcessLookupError):
             continue
     return out
-
-
-def _threads(pid: int) -> list[Path]:
-    try:
-        return list(Path(f"/proc/{pid}/task").iterdir())
-    except OSError:
-        return []
-
-
-def _policy(task: Path) -> int | None:
-    """A thread's scheduling policy (/proc's ``stat``, field 41), None once it is gone."""
-    try:
-        return int((task / "stat").read_text().rpartition(")")[2].split()[38])
-    except (OSError, IndexError, ValueError):
-        return None
 
 
 def _free_port() -> int:
@@ -208,10 +193,10 @@ def _browser() -> Iterator[Any]:
 
     assert Path(CHROMIUM).exists(), "Debian's chromium is needed (scripts/test installs it)"
     ARTIFACTS.mkdir(exist_ok=True)
-    # Chromium as shipped (headless, its emulated GPU).  The live view's freezes of 0.3-6.5 s
+    # Chromium as shipped (headless, its emulated GPU).  The live view's freezes of 0.45-6.5 s
     # beside `stress-ng --cpu 2` were not the GPU's: they came from `imrac serve` taking nice
     # -10 (docs/performance.md, "The live view's freezes"); turning the GPU off (an earlier
-    # attempt here) only made them rarer.
+    # attempt here) did not remove them.
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
         try:
@@ -575,7 +560,7 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
         ours = os.getpriority(os.PRIO_PROCESS, 0)
         niceness = _python_niceness_below(os.getpid())
         assert len(niceness) >= 3 and set(niceness.values()) == {ours}, niceness
-        fifo = [t for p in niceness for t in _threads(p) if _policy(t) == os.SCHED_FIFO]
+        fifo = [(p, pol) for p in niceness for pol in thread_policies(p) if pol == os.SCHED_FIFO]
         assert len(fifo) == (1 if os.geteuid() == 0 else 0), fifo
         marks = []
         for _ in range(7):  # 0, 10, ..., 60 s

@@ -1,5 +1,6 @@
 """The clinic's background jobs run in processes of their own, below the server in priority,
-and every ending is reported: a result, a refusal, a crash, a process that died."""
+and every ending is reported: a result, a refusal, a crash, a process that died; the server
+itself keeps the priority it was started with."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from typing import Any
 
 from imrac.web._jobs import JOB_NICE, Jobs
 
+from .conftest import thread_policies
 from .test_web_auth import serving
 
 
@@ -97,8 +99,8 @@ def test_the_server_keeps_the_niceness_it_was_started_with(tmp_path: Path) -> No
         assert len(servers) == 1, servers
         assert os.getpriority(os.PRIO_PROCESS, servers[0]) == ours
         # and no thread of it is real-time (only a session's loop thread is, where allowed)
-        stats = [t.read_text() for t in Path(f"/proc/{servers[0]}/task").glob("*/stat")]
-        assert stats and all(st.rpartition(")")[2].split()[38] == "0" for st in stats)
+        policies = thread_policies(servers[0])
+        assert policies and all(pol == os.SCHED_OTHER for pol in policies), policies
 
 
 def _cmdline(proc: Path) -> bytes:

@@ -4,10 +4,10 @@ A loop at 1 kHz must run when its period comes, whatever else the machine does. 
 ordinary scheduler (``SCHED_OTHER``) a lower niceness was the other way to ask for that, and
 it did harm: ``imrac serve`` and its loop at nice -10, sharing a session (an autogroup) with
 ``stress-ng --cpu 2`` on a 2-core machine, left the browser on that machine unscheduled for
-0.7-6.5 s at a time (docs/performance.md, "The live view's freezes").  A real-time thread
+0.45-6.5 s at a time (docs/performance.md, "The live view's freezes").  A real-time thread
 takes the processor only while it runs, and takes nothing from the ordinary scheduler's
-shares: the same measurement with the loop's thread at ``SCHED_FIFO`` had no freeze, and the
-loop kept its periods.  The kernel still keeps 5 % of each second for ordinary tasks
+shares: the same measurement with the loop's thread at ``SCHED_FIFO`` (two probes) had no
+freeze, and the loop kept its periods.  The kernel still keeps 5 % of each second for ordinary tasks
 (``kernel.sched_rt_runtime_us``), so a loop that never slept would not lock the machine.
 """
 
