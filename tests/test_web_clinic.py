@@ -21,6 +21,7 @@ from fastapi.testclient import TestClient
 from sqlalchemy.orm import Session
 
 from imrac.store import engine_for
+from imrac.web import _app as web_app
 from imrac.web import create_app, hash_password
 from imrac.web._models import User
 
@@ -37,24 +38,37 @@ def app(db: str) -> Iterator[Any]:
         yield application, c
 
 
-def _events(c: TestClient, headers: dict[str, str] | None = None, *, until: Any,
-            timeout: float = 90.0) -> list[tuple[str, dict[str, Any]]]:  # fmt: skip
-    """(id, data) of the live stream's messages until ``until(data)`` is true."""
-    out: list[tuple[str, dict[str, Any]]] = []
+def _stream(c: TestClient, url: str = "/api/sessions/live/stream",
+            headers: dict[str, str] | None = None, *, until: Any,
+            timeout: float = 90.0) -> list[tuple[str, str, dict[str, Any]]]:  # fmt: skip
+    """(event, id, data) of a live stream's events until ``until(event, data)`` is true or the
+    stream ends."""
+    out: list[tuple[str, str, dict[str, Any]]] = []
     t0 = time.monotonic()
-    with c.stream("GET", "/api/sessions/live/stream", headers=headers or {}) as r:
+    with c.stream("GET", url, headers=headers or {}) as r:
         assert r.status_code == 200 and r.headers["content-type"].startswith("text/event-stream")
-        ev_id = ""
+        ev_id, event = "", "message"
         for line in r.iter_lines():
             if line.startswith("id: "):
                 ev_id = line[4:]
+            elif line.startswith("event: "):
+                event = line[7:]
             elif line.startswith("data: "):
                 data = json.loads(line[6:])
-                out.append((ev_id, data))
-                if until(data):
+                out.append((event, ev_id, data))
+                if until(event, data):
                     return out
+                event = "message"
             assert time.monotonic() - t0 < timeout, "the stream did not get there"
     return out
+
+
+def _events(c: TestClient, headers: dict[str, str] | None = None, *, until: Any,
+            timeout: float = 90.0) -> list[tuple[str, dict[str, Any]]]:  # fmt: skip
+    """(id, data) of the live stream's messages until ``until(data)`` is true."""
+    got = _stream(c, headers=headers, until=lambda e, d: e == "message" and until(d),
+                  timeout=timeout)  # fmt: skip
+    return [(i, d) for e, i, d in got if e == "message"]
 
 
 # ------------------------------------------------------------------------------ devices
@@ -168,6 +182,45 @@ def test_the_live_stream_has_one_cursor_no_duplicates_and_resumes(app: Any, db: 
     login(bob, "bob", "bob-secret-1")
     seen = _events(bob, until=lambda d: True)
     assert seen[-1][1]["state"] == "idle" and seen[-1][1]["session_id"] is None
+
+
+def test_a_stream_ends_with_renew_and_the_next_resumes_at_its_cursor(
+    app: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A stream's last event is ``renew`` naming its cursor; the page opens the next stream with
+    ``after=`` it (no reconnection delay) and every sample comes exactly once across them."""
+    monkeypatch.setattr(web_app, "STREAM_S", 0.7)
+    _application, c = app
+    h = login(c, "physio", "physio-secret")
+    r = c.post("/api/sessions", json={"patient_id": 1, "duration_s": 3.0, "stride_s": 1.0},
+               headers=h)  # fmt: skip
+    assert r.status_code == 201, r.text
+    sid = r.json()["session_id"]
+    url, seqs, renewals = "/api/sessions/live/stream", [], 0
+    for _ in range(200):
+        got = _stream(c, url, until=lambda e, d: e == "message" and d["summary"] is not None)
+        msgs = [(i, d) for e, i, d in got if e == "message"]
+        seqs += [x["seq"] for _, d in msgs for x in d["samples"] if d["session_id"] == sid]
+        if msgs and msgs[-1][1]["summary"] is not None:
+            break
+        # The stream ran out: its last event says where the next one starts.
+        event, _, data = got[-1]
+        assert event == "renew", got[-1]
+        last_id = next(i for e, i, _ in reversed(got) if e == "message")
+        assert data == {"after": last_id}, (data, last_id)
+        renewals += 1
+        url = f"/api/sessions/live/stream?after={data['after']}"
+    assert renewals >= 2, renewals  # the 3 s session spans several streams
+    assert seqs == list(range(1, len(seqs) + 1)) and len(seqs) > 40, seqs
+    # Another session's cursor: the live session from its start, not from that seq.
+    again = _events(c, until=lambda d: True)
+    assert again[-1][1]["session_id"] == sid
+    fresh = _stream(c, f"/api/sessions/live/stream?after={sid + 1}:{len(seqs) - 5}",
+                    until=lambda e, d: e == "message")  # fmt: skip
+    assert fresh[-1][2]["samples"][0]["seq"] == 1
+    for bad in ("abc", "1:-2", "1:", "1:2:3", "x:1", "1" * 25 + ":1"):
+        r = c.get(f"/api/sessions/live/stream?after={bad}")
+        assert r.status_code == 422 and "after" in r.text, (bad, r.text)
 
 
 def test_an_estop_reports_when_it_was_asked_and_when_the_loop_acted(app: Any) -> None:

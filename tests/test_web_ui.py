@@ -50,9 +50,9 @@ def _live(sid: int | None, state: str, samples: list[dict[str, Any]], **kw: Any)
 
 
 @contextlib.contextmanager
-def _page(role: str, stream: str | None, poll: Any = None) -> Iterator[Any]:
-    """The page at ORIGIN with the API mocked: ``stream`` is the SSE body (None: 404, the page
-    polls ``poll(since)`` instead)."""
+def _page(role: str, stream: str | Any | None, poll: Any = None) -> Iterator[Any]:
+    """The page at ORIGIN with the API mocked: ``stream`` is the SSE body, or a function of the
+    request's query giving it (None: 404, the page polls ``poll(since)`` instead)."""
     from playwright.sync_api import sync_playwright
 
     assert Path(CHROMIUM).exists(), "Debian's chromium is needed (scripts/test installs it)"
@@ -73,7 +73,8 @@ def _page(role: str, stream: str | None, poll: Any = None) -> Iterator[Any]:
             if stream is None:
                 route.fulfill(status=404, json={"detail": "not found"})
             else:
-                route.fulfill(status=200, body=stream,
+                body = stream(q) if callable(stream) else stream
+                route.fulfill(status=200, body=body,
                               headers={"Content-Type": "text/event-stream"})  # fmt: skip
         elif path == "/api/sessions/live" and poll is not None:
             route.fulfill(status=200, json=poll(int(q.get("since", ["0"])[0])))
@@ -162,6 +163,29 @@ def test_stream_one_cursor_one_state_clinical_words() -> None:
         assert not re.search(r"\brad\b", text), text
         sw, iw = page.evaluate("[document.documentElement.scrollWidth, innerWidth]")
         assert sw <= iw
+
+
+def test_a_stream_that_ends_is_renewed_at_once_from_the_cursor() -> None:
+    """A stream's planned end (``renew``): the page opens the next stream itself, resuming
+    after its cursor, without waiting for the browser's own reconnection (here ten minutes:
+    ``retry: 600000``, so only the page's renewal can fetch the rest)."""
+    asked: list[dict[str, list[str]]] = []
+
+    def stream(q: dict[str, list[str]]) -> str:
+        asked.append(q)
+        if len(asked) == 1:
+            return _stream(_live(5, "running", [_sample(s, s * 0.04) for s in (1, 2, 3)])) + (
+                'event: renew\ndata: {"after": "5:3"}\n\n'
+            )
+        return _stream(_live(5, "running", [_sample(s, s * 0.04) for s in (4, 5)]))
+
+    with _page("physiotherapist", stream) as page:
+        page.wait_for_function("() => window.imracLive && window.imracLive.seq === 5",
+                               timeout=15_000)  # fmt: skip
+        live = page.evaluate("window.imracLive")
+    assert len(asked) == 2 and asked[1].get("after") == ["5:3"], asked
+    assert live["renewals"] == 1 and live["mode"] == "stream", live
+    assert live["seqs"] == [1, 2, 3, 4, 5] and live["dups"] == 0 and live["gaps"] == 0, live
 
 
 def test_new_session_resets_the_plot() -> None:

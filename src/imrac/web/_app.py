@@ -694,21 +694,25 @@ def create_app(
     def live_stream(
         auth: Auth,
         since: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,
+        after: Annotated[str | None, Query(pattern=r"^[0-9]{0,19}:[0-9]{1,19}$")] = None,
         last_event_id: Annotated[str | None, Header(max_length=60)] = None,
     ) -> StreamingResponse:
         """The live view as server-sent events: one stream per page, whatever session is live
         (``idle`` when none, or another patient's).  Each message's id is
-        ``SESSION:SEQ``, the cursor: a reconnecting browser sends it back (``Last-Event-ID``)
-        and the stream resumes after it, so no sample is sent twice or skipped.  A message
-        comes with each new feed entry (one every 40 ms of wall time), on a change of state,
-        or once a second.  A stream ends after :data:`STREAM_S` (the browser reconnects at
-        once), so a server shutting down never waits on it."""
+        ``SESSION:SEQ``, the cursor: a reconnecting browser sends it back (``Last-Event-ID``,
+        or ``after`` for a new stream the page opens itself) and the stream resumes after
+        it, so no sample is sent twice or skipped.  A message comes with each new feed entry
+        (one every 40 ms of wall time), on a change of state, or once a second.  A stream
+        ends after :data:`STREAM_S`, so a server shutting down never waits on it; its last
+        event, ``renew`` (data: the cursor), tells the page to open the next one at once
+        (a browser that ignores it reconnects by itself, after ``retry``)."""
         user = auth[0]
         resume_sid, resume_seq = None, since
-        if last_event_id:
-            sid_s, _, seq_s = last_event_id.partition(":")
-            with contextlib.suppress(ValueError):
-                resume_sid, resume_seq = int(sid_s), max(0, int(seq_s))
+        for cursor in (after, last_event_id):  # the browser's own reconnection wins
+            if cursor:
+                sid_s, _, seq_s = cursor.partition(":")
+                with contextlib.suppress(ValueError):
+                    resume_sid, resume_seq = int(sid_s), max(0, int(seq_s))
 
         def events() -> Iterator[str]:
             import json
@@ -740,6 +744,11 @@ def create_app(
                     time.sleep(0.2)
                 else:
                     cur.wait_news(seq, 0.2)
+            # Waiting out `retry` and reconnecting cost the live view ~270 ms every STREAM_S
+            # beside `stress-ng --cpu 2` (benchmarks/bench_live_view.py); the page opens the
+            # next stream on this instead.
+            sid = "" if shown is None or shown is _PENDING else shown.session_id
+            yield f"event: renew\ndata: {json.dumps({'after': f'{sid}:{seq}'})}\n\n"
 
         return StreamingResponse(events(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-store"})  # fmt: skip

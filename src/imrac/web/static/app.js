@@ -16,7 +16,7 @@ let buffer = []; // the current session's samples within the plot window
 const live = {
   mode: null, session_id: null, patient_id: null, state: "idle", outcome: null, t_s: 0,
   faults: [], estop: null, summary: null, seq: 0, seqs: [], received: 0, dups: 0, gaps: 0,
-  updates: 0, messages: 0, n: 0, estopClickEpoch: null, estopResponse: null, summaryShownFor: null,
+  updates: 0, messages: 0, renewals: 0, n: 0, estopClickEpoch: null, estopResponse: null, summaryShownFor: null,
 };
 window.imracLive = live;
 
@@ -299,11 +299,13 @@ $("estop").addEventListener("click", emergencyStop);
 
 // ------------------------------------------------------------- live feed
 
-function connect() {
-  if (source || live.mode) return;
+function connect(renewed = false) {
+  if (source || (live.mode && live.mode !== "stream")) return;
   if (typeof EventSource === "undefined") { poll(); return; }
-  let good = false;
-  const es = new EventSource(`/api/sessions/live/stream?since=${live.seq}`);
+  let good = renewed; // a renewed stream that fails reconnects by itself, as the first did
+  // The cursor (session and seq): the next stream resumes after the last sample drawn.
+  const after = live.session_id == null ? "" : `&after=${live.session_id}:${live.seq}`;
+  const es = new EventSource(`/api/sessions/live/stream?since=${live.seq}${after}`);
   source = es;
   es.onmessage = (ev) => {
     let d = null;
@@ -312,6 +314,9 @@ function connect() {
     good = true; live.mode = "stream";
     ingest(d);
   };
+  // A stream's planned end: the next one now, not after the browser's reconnection delay
+  // (which cost the live view a quarter of a second every 20 s).
+  es.addEventListener("renew", () => { es.close(); source = null; live.renewals++; connect(true); });
   // EventSource reconnects by itself (Last-Event-ID: the server resumes after it); a server
   // without the stream answers an error at once: poll instead, one request at a time.
   // A stream the browser gave up on (an answer other than 200: it does not reconnect then)
