@@ -62,7 +62,8 @@ def _free_port() -> int:
 
 
 @contextlib.contextmanager
-def _served(src: Path, work: Path) -> Iterator[str]:
+def _served(src: Path, work: Path, *, with_pid: bool = False) -> Iterator[Any]:
+    """``imrac serve`` of ``src`` on a fresh SQLite file in ``work``: its URL (and its pid)."""
     env = {**os.environ, "PYTHONPATH": str(src), "OPENBLAS_NUM_THREADS": "1"}
     db = work / "bench.db"
     subprocess.run([sys.executable, "-m", "imrac", "user", "add", "physio", "--role",
@@ -82,14 +83,19 @@ def _served(src: Path, work: Path) -> Iterator[str]:
                 if p.poll() is not None or time.monotonic() > deadline:
                     raise SystemExit(f"imrac serve ({src}) did not start") from None
                 time.sleep(0.1)
-        yield f"http://127.0.0.1:{port}"
+        url = f"http://127.0.0.1:{port}"
+        yield (url, p.pid) if with_pid else url
     finally:
         p.terminate()
         p.wait(30)
 
 
-def _page(browser: Any, url: str) -> Any:
-    page = browser.new_page(viewport={"width": 1280, "height": 1000})
+def _page(browser: Any, url: str, width: int = 1280, init: str | None = None) -> Any:
+    """A page logged in as the physiotherapist with one patient (``init``: a script run before
+    the page's own)."""
+    page = browser.new_page(viewport={"width": width, "height": 1000})
+    if init is not None:
+        page.add_init_script(init)
     page.goto(url)
     page.fill("input[name=username]", "physio")
     page.fill("input[name=password]", PASSWORD)
