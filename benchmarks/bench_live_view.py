@@ -45,6 +45,7 @@ from typing import Any
 
 from bench_estop import CHROMIUM, ROOT, _export, _page, _served
 
+VARIANTS = ("as-is", "pin0", "pin1", "other")
 GAP_S = 0.150  # a frame or message gap reported with its threads' waits
 SAMPLE_S = 0.020
 
@@ -153,22 +154,32 @@ class Sampler:
         self._t.join()
 
     def _run(self) -> None:
-        files: list[tuple[str, str]] = []
+        # The files stay open and are re-read from offset 0 (procfs regenerates them): opening
+        # ~200 files every 20 ms cost the machine a fifth of a core, enough to skew the figures.
+        fds: dict[str, tuple[int, str]] = {}
         n = 0
         while not self._stop.is_set():
             if n % 50 == 0:  # threads come and go (the writer, Chromium's)
-                files = _threads(_watched(self.server_pid))
+                wanted = dict(_threads(_watched(self.server_pid)))
+                for path in set(fds) - set(wanted):
+                    os.close(fds.pop(path)[0])
+                for path, name in wanted.items():
+                    if path not in fds:
+                        with contextlib.suppress(OSError):
+                            fds[path] = (os.open(path, os.O_RDONLY), name)
             n += 1
             row: dict[str, tuple[int, int]] = {}
-            for path, name in files:
+            for fd, name in fds.values():
                 try:
-                    run, wait, _ = Path(path).read_text().split()
+                    run, wait, _ = os.pread(fd, 128, 0).split()
                 except (OSError, ValueError):
                     continue
                 old = row.get(name, (0, 0))
                 row[name] = (old[0] + int(run), old[1] + int(wait))
             self.rows.append((time.time(), row))
             time.sleep(SAMPLE_S)
+        for fd, _ in fds.values():
+            os.close(fd)
 
     def between(self, t0: float, t1: float) -> dict[str, tuple[float, float]]:
         """Run and wait seconds per thread name from ``t0`` to ``t1`` (epoch s)."""
@@ -194,14 +205,36 @@ def _longest(xs: list[list[float]]) -> float:
     return round(max((b[0] - a[0] for a, b in itertools.pairwise(xs)), default=float("nan")))
 
 
+def _loop_threads(server_pid: int) -> list[int]:
+    """The real-time threads of the Python processes below the server: the session's loop."""
+    return [tid for pid, kind in _watched(server_pid).items() if kind == "python"
+            for tid in _tids(pid)
+            if _policy(tid) & ~getattr(os, "SCHED_RESET_ON_FORK", 0) == os.SCHED_FIFO]  # fmt: skip
+
+
+def _vary(variant: str, server_pid: int) -> None:
+    """An experiment on the running session's loop thread (``as-is``: none)."""
+    if variant == "as-is":
+        return
+    loops = _loop_threads(server_pid)
+    if not loops:
+        raise SystemExit(f"--variant {variant}: the loop is not real-time here (root needed)")
+    for tid in loops:
+        if variant.startswith("pin"):
+            os.sched_setaffinity(tid, {int(variant[3:])})
+        elif variant == "other":
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+
+
 def _session(browser: Any, src: Path, work: Path, seconds: float, width: int,
-             perf: Path | None) -> dict[str, Any]:  # fmt: skip
+             perf: Path | None, variant: str = "as-is") -> dict[str, Any]:  # fmt: skip
     with _served(src, work, with_pid=True) as (url, server_pid):
         page = _page(browser, url, width=width, init=INIT)
         page.fill("#session-form input[name=duration_s]", str(seconds + 20))
         page.click("#start")
         page.wait_for_function("() => window.imracLive.state === 'running' && "
                                "window.imracLive.n > 5", timeout=120_000)  # fmt: skip
+        _vary(variant, server_pid)
         recorder = None
         if perf is not None:
             recorder = subprocess.Popen(["perf", "sched", "record", "-o", str(perf)],
@@ -260,6 +293,9 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--width", type=int, default=768)
     ap.add_argument("--perf", type=Path, help="directory for perf sched record files")
+    ap.add_argument("--variant", action="append", choices=VARIANTS,
+                    help="an experiment on the loop's thread once running (repeatable, "
+                         "interleaved): as-is, pinN (to CPU N), other (SCHED_OTHER)")  # fmt: skip
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     if args.sessions < 1 or not (10 <= args.seconds <= 600) or args.width < 320:
@@ -289,14 +325,17 @@ def main() -> int:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
                                      args=["--no-sandbox"])  # fmt: skip
         stack.callback(browser.close)
+        variants = args.variant or ["as-is"]
+        runs = [(t, lab, v) for t, lab in zip(trees, labels, strict=True) for v in variants]
         for r in range(args.sessions):
-            for i, tree in enumerate(trees):
+            for i, (tree, label, variant) in enumerate(runs):
                 work = Path(tmp) / f"s{r}-{i}"
                 work.mkdir()
                 perf = None if args.perf is None else args.perf / f"s{r}-{i}.data"
-                one = _session(browser, tree, work, args.seconds, args.width, perf)
-                results.setdefault(labels[i], []).append(one)
-                print(f"session {r + 1}/{args.sessions} {labels[i]}: lowest "
+                one = _session(browser, tree, work, args.seconds, args.width, perf, variant)
+                name = label if variant == "as-is" else f"{label} [{variant}]"
+                results.setdefault(name, []).append(one)
+                print(f"session {r + 1}/{args.sessions} {name}: lowest "
                       f"{one['lowest updates/s']} updates/s, longest frame gap "
                       f"{one['longest frame gap ms']} ms", file=sys.stderr)  # fmt: skip
     if args.json:

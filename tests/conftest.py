@@ -24,13 +24,13 @@ IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 """CI sets ``CI=true`` (``.ci/run``): there a missing service fails the run."""
 
 
-def thread_policies(pid: int) -> list[int]:
-    """The scheduling policy of each thread of process ``pid`` (``/proc``'s ``stat``, field
-    41; ``os.SCHED_OTHER`` is 0), leaving out threads that end while being read."""
-    out = []
+def thread_policies(pid: int) -> dict[int, int]:
+    """The scheduling policy of each thread of process ``pid`` by thread id (``/proc``'s
+    ``stat``, field 41; ``os.SCHED_OTHER`` is 0), leaving out threads that end while read."""
+    out = {}
     for stat in Path(f"/proc/{pid}/task").glob("*/stat"):
         try:
-            out.append(int(stat.read_text().rpartition(")")[2].split()[38]))
+            out[int(stat.parent.name)] = int(stat.read_text().rpartition(")")[2].split()[38])
         except (OSError, IndexError, ValueError):
             continue
     return out

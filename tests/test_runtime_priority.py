@@ -1,6 +1,7 @@
 """The control loop's thread in the real-time class (``imrac.runtime.enter_realtime``): only the
 calling thread changes, its children start under the ordinary scheduler, and a system that
-does not allow it says so."""
+does not allow it says so.  ``realtime_when``: a loop that stays ordinary until its flag (the
+e-stop) is set, then is real-time until the block ends."""
 
 from __future__ import annotations
 
@@ -13,9 +14,14 @@ from typing import Any
 
 import pytest
 
-from imrac.runtime import LOOP_RT_PRIORITY, enter_realtime
+from imrac.runtime import LOOP_RT_PRIORITY, SharedFlag, enter_realtime, realtime_when
 
 ALLOWED = os.geteuid() == 0  # root (CAP_SYS_NICE alone is not looked for here)
+WATCHER = "imrac-realtime-when"
+
+
+def _policy(tid: int = 0) -> int:
+    return os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK
 
 
 def _in_a_thread(fn: Any) -> Any:
@@ -105,3 +111,94 @@ def test_imrac_run_realtime_refused_is_one_line_and_exit_2() -> None:
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "--realtime" in lines[0] and "SCHED_FIFO" in lines[0], lines
     assert out.stdout == ""
+
+
+def _loop_with_a_watcher() -> dict[str, Any]:
+    """A loop thread inside ``realtime_when``: its class before its flag is set, once set and
+    after the block; whether the watcher was real-time."""
+    flag = SharedFlag()
+    seen: dict[str, Any] = {}
+    with realtime_when(flag, poll_s=0.001) as on:
+        seen["on"] = on
+        seen["watchers"] = [t for t in threading.enumerate() if t.name == WATCHER]
+        seen["before"] = _policy()
+        flag.set()
+        # The watcher reads the flag every millisecond: wait for its turn (a count of waits,
+        # not a deadline; the test fails below if it never comes).
+        for _ in range(10_000):
+            if _policy() == os.SCHED_FIFO:
+                break
+            threading.Event().wait(0.001)
+        seen["during"] = _policy()
+        seen["priority"] = os.sched_getparam(0).sched_priority
+    seen["after"] = _policy()
+    seen["left"] = [t for t in threading.enumerate() if t.name == WATCHER]
+    return seen
+
+
+@pytest.mark.skipif(not ALLOWED, reason="SCHED_FIFO needs root; the refusal is tested instead")
+def test_realtime_when_raises_the_loop_when_its_flag_is_set_and_restores_it() -> None:
+    seen = _in_a_thread(_loop_with_a_watcher)
+    assert seen["on"] is True and len(seen["watchers"]) == 1
+    assert seen["before"] == os.SCHED_OTHER  # ordinary until the e-stop
+    assert seen["during"] == os.SCHED_FIFO and seen["priority"] == LOOP_RT_PRIORITY
+    assert seen["after"] == os.SCHED_OTHER  # the block's end gives its class back
+    assert seen["left"] == []  # and the watcher is gone
+
+
+@pytest.mark.skipif(not ALLOWED, reason="SCHED_FIFO needs root; the refusal is tested instead")
+def test_realtime_when_leaves_the_loop_ordinary_while_its_flag_is_clear() -> None:
+    def look() -> dict[str, Any]:
+        flag = SharedFlag()
+        with realtime_when(flag, poll_s=0.001) as on:
+            watcher = next(t for t in threading.enumerate() if t.name == WATCHER)
+            policies = []
+            for _ in range(50):  # 50 of the watcher's turns or more
+                threading.Event().wait(0.002)
+                policies.append(_policy())
+            watcher_policy = _policy(watcher.native_id or 0)
+        return {"on": on, "policies": set(policies), "watcher": watcher_policy,
+                "left": [t for t in threading.enumerate() if t.name == WATCHER]}  # fmt: skip
+
+    seen = _in_a_thread(look)
+    assert seen["on"] is True and seen["watcher"] == os.SCHED_FIFO  # the watcher itself is
+    assert seen["policies"] == {os.SCHED_OTHER}  # the loop is not
+    assert seen["left"] == []
+
+
+def test_realtime_when_without_the_right_runs_no_watcher() -> None:
+    """Where no real-time thread is allowed there is nothing to raise the loop to: the block
+    yields False and no watcher thread is left polling."""
+    code = (
+        "import resource, threading; resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))\n"
+        "from imrac.runtime import SharedFlag, realtime_when\n"
+        "f = SharedFlag(); f.set()\n"
+        "with realtime_when(f) as on:\n"
+        f"    names = [t.name for t in threading.enumerate() if t.name == {WATCHER!r}]\n"
+        "    import os; print(on, names, os.sched_getscheduler(0))\n"
+    )
+    cmd = [sys.executable, "-c", code]
+    if ALLOWED:
+        setpriv = shutil.which("setpriv")
+        assert setpriv is not None, "util-linux's setpriv (Debian: essential)"
+        cmd = [setpriv, "--bounding-set=-sys_nice", "--inh-caps=-sys_nice", *cmd]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "[]", str(os.SCHED_OTHER)], out.stdout
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"priority": 0}, "1-99"), ({"priority": 100}, "1-99"), ({"priority": True}, "1-99"),
+     ({"thread_id": 0}, "thread id"), ({"thread_id": -1}, "thread id"),
+     ({"thread_id": True}, "thread id"), ({"thread_id": 1.5}, "thread id"),
+     ({"poll_s": 0}, "poll_s"), ({"poll_s": -0.001}, "poll_s"), ({"poll_s": 0.5}, "poll_s"),
+     ({"poll_s": float("nan")}, "poll_s"), ({"poll_s": "0.001"}, "poll_s")],
+)  # fmt: skip
+def test_realtime_when_refuses_bad_arguments_before_starting_anything(
+    kwargs: dict[str, Any], match: str
+) -> None:
+    before = threading.active_count()
+    with pytest.raises(ValueError, match=match), realtime_when(SharedFlag(), **kwargs):
+        pass
+    assert threading.active_count() == before

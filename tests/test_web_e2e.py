@@ -554,14 +554,19 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
         _start(page, 80)
         _wait_state(page, "running", STARTUP_TIMEOUT_MS)
         page.wait_for_function("() => window.imracLive.n > 5", timeout=PROGRESS_TIMEOUT_MS)
-        # The server and the session's processes keep the niceness they were started with (at
-        # nice -10 they starved this browser for seconds: docs/performance.md, "The live
-        # view's freezes"); as root the loop's thread, and only it, is real-time.
+        # The server and the session's processes keep the niceness they were started with,
+        # and the loop on this simulated device is not real-time: at nice -10, and later
+        # real-time, it starved this browser for seconds (docs/performance.md, "The live
+        # view's freezes").  As root one thread is: the e-stop's watcher, which raises the
+        # loop when the e-stop comes.
         ours = os.getpriority(os.PRIO_PROCESS, 0)
         niceness = _python_niceness_below(os.getpid())
         assert len(niceness) >= 3 and set(niceness.values()) == {ours}, niceness
-        fifo = [(p, pol) for p in niceness for pol in thread_policies(p) if pol == os.SCHED_FIFO]
+        policies = {(p, tid): pol for p in niceness for tid, pol in thread_policies(p).items()}
+        fifo = [k for k, pol in policies.items() if pol & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO]
         assert len(fifo) == (1 if os.geteuid() == 0 else 0), fifo
+        # The loop runs on its process's main thread: ordinary, as every other thread.
+        assert all(tid != p for p, tid in fifo), fifo
         marks = []
         for _ in range(7):  # 0, 10, ..., 60 s
             marks.append(page.evaluate(MARK))

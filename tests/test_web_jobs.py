@@ -98,9 +98,9 @@ def test_the_server_keeps_the_niceness_it_was_started_with(tmp_path: Path) -> No
         ]  # fmt: skip
         assert len(servers) == 1, servers
         assert os.getpriority(os.PRIO_PROCESS, servers[0]) == ours
-        # and no thread of it is real-time (only a session's loop thread is, where allowed)
+        # and no thread of it is real-time (only a session's e-stop watcher is, where allowed)
         policies = thread_policies(servers[0])
-        assert policies and all(pol == os.SCHED_OTHER for pol in policies), policies
+        assert policies and set(policies.values()) == {os.SCHED_OTHER}, policies
 
 
 def _cmdline(proc: Path) -> bytes:

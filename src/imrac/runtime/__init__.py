@@ -7,7 +7,7 @@ thread's real-time class (:mod:`imrac.runtime.priority`)."""
 from .clock import ClockError, probe_device_clock
 from .flag import Flag, SharedFlag
 from .loop import LoopConfig, RunReport, Sample, gain_names, run_realtime
-from .priority import LOOP_RT_PRIORITY, enter_realtime
+from .priority import LOOP_RT_PRIORITY, enter_realtime, realtime_when
 from .safety import (
     SAFETY_RANGES,
     Fault,
@@ -38,5 +38,6 @@ __all__ = [
     "enter_realtime",
     "gain_names",
     "probe_device_clock",
+    "realtime_when",
     "run_realtime",
 ]  # fmt: skip

@@ -223,13 +223,6 @@ def _session_main(
     with lock:
         in_session[0] = True
     signal.signal(signal.SIGINT, interrupt)
-    # The loop's thread in the real-time class where the system allows it (root or
-    # CAP_SYS_NICE), else as it is.  Not a lower niceness: nice -10 for the loop and the server
-    # starved the browser beside them for seconds (imrac.runtime.priority).
-    from ..runtime import enter_realtime
-
-    with contextlib.suppress(OSError):
-        enter_realtime()
     settings, db = msg
     try:
         _run_session(settings, db, stop, estop, paused, feed, done, writer)
@@ -244,7 +237,14 @@ def _run_session(
 ) -> None:  # fmt: skip
     """One session: build, open the device, record, run; report back on ``done``."""
     from ..hw import open_device
-    from ..runtime import LoopConfig, SafetyLayer, gain_names, run_realtime
+    from ..runtime import (
+        LoopConfig,
+        SafetyLayer,
+        enter_realtime,
+        gain_names,
+        realtime_when,
+        run_realtime,
+    )  # fmt: skip
     from ..store import SessionRecorder
 
     try:
@@ -303,14 +303,29 @@ def _run_session(
         except queue.Full:
             pass  # the browser is behind: drop, never block the loop
 
+    # The loop's scheduling class (imrac.runtime.priority), chosen once the plan is built
+    # (an "imrac" plan designs its controller: seconds of computing that must not be
+    # real-time) and the device is open.  A real device's periods are the hardware's: the
+    # loop is real-time where the system allows it (root or CAP_SYS_NICE).  A simulated
+    # device's loop runs on its own time, exact whatever the wall does, and stays ordinary:
+    # real-time, its 50-65 % of a core left the browser beside it unscheduled for up to 3.2 s
+    # (docs/performance.md, "The live view's freezes").  Its e-stop raises it at once.
+    if device.simulated:
+        lane: Any = realtime_when(estop)
+    else:
+        lane = contextlib.nullcontext()
+        with contextlib.suppress(OSError):
+            enter_realtime()
     try:
-        rep = run_realtime(
-            device, Pausable(plan["controller"], paused), plan["reference"],
-            # A simulated device runs on its own time, paced to the wall clock for the live
-            # display: under load the session runs slower than real time, never faults for it.
-            SafetyLayer(4, plan["safety"]), LoopConfig(rate_hz=settings["rate_hz"], pace=1.0),
-            recorder=recorder, stop=stop, estop=estop, on_sample=on_sample, on_start=on_start,
-        )  # fmt: skip
+        with lane:
+            rep = run_realtime(
+                device, Pausable(plan["controller"], paused), plan["reference"],
+                # A simulated device runs on its own time, paced to the wall clock for the live
+                # display: under load the session runs slower than real time, never faults.
+                SafetyLayer(4, plan["safety"]),
+                LoopConfig(rate_hz=settings["rate_hz"], pace=1.0), recorder=recorder,
+                stop=stop, estop=estop, on_sample=on_sample, on_start=on_start,
+            )  # fmt: skip
         out = rep.to_dict()
         summary = recorder.close(rep.final_state, out)
         faults = out["faults"]
