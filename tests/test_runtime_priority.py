@@ -202,3 +202,17 @@ def test_realtime_when_refuses_bad_arguments_before_starting_anything(
     with pytest.raises(ValueError, match=match), realtime_when(SharedFlag(), **kwargs):
         pass
     assert threading.active_count() == before
+
+
+@pytest.mark.skipif(not ALLOWED, reason="SCHED_FIFO needs root; the refusal is tested instead")
+def test_realtime_when_gives_back_a_class_the_loop_took_itself() -> None:
+    """A real device's loop enters the real-time class itself inside the block; what follows
+    the block (the record's close) runs in the class from before it."""
+
+    def look() -> tuple[int, int]:
+        with realtime_when(SharedFlag()):
+            enter_realtime()
+            inside = _policy()
+        return inside, _policy()
+
+    assert _in_a_thread(look) == (os.SCHED_FIFO, os.SCHED_OTHER)

@@ -75,7 +75,7 @@ def realtime_when(
 ) -> Iterator[bool]:  # fmt: skip
     """While in the block, a real-time watcher puts ``thread_id`` (default: the calling thread)
     under ``SCHED_FIFO`` at ``priority`` within ``poll_s`` of ``flag`` being set; the block's
-    end returns it to the class it had.
+    end returns it to the class it had at the start, however it changed in the block.
 
     The watcher reads the flag every ``poll_s`` (an e-stop's :class:`~imrac.runtime.SharedFlag`
     has nothing to wait on) and does nothing else, so it costs the machine a fraction of a
@@ -97,7 +97,7 @@ def realtime_when(
         raise ValueError(f"poll_s must be in (0, 0.1] s, got {poll_s!r}")
     done = threading.Event()
     ready = threading.Event()
-    realtime, raised = [False], [False]
+    realtime = [False]
     before = (os.sched_getscheduler(target), os.sched_getparam(target))
 
     def watch() -> None:
@@ -112,7 +112,6 @@ def realtime_when(
             if flag.is_set():
                 with contextlib.suppress(OSError):  # the loop's thread has ended
                     enter_realtime(priority, thread_id=target)
-                    raised[0] = True
                 return
 
     watcher = threading.Thread(target=watch, name="imrac-realtime-when", daemon=True)
@@ -123,6 +122,8 @@ def realtime_when(
     finally:
         done.set()
         watcher.join()
-        if raised[0]:  # back to its class: what follows the block (a record's close) is not
-            with contextlib.suppress(OSError):
+        # Back to the class it had, raised here or by the caller inside the block: what
+        # follows (a record's close) is no loop's work.
+        with contextlib.suppress(OSError):
+            if (os.sched_getscheduler(target), os.sched_getparam(target)) != before:
                 os.sched_setscheduler(target, *before)

@@ -280,6 +280,17 @@ def _run_session(
 
     def on_start(t: float) -> None:
         t0[0] = t
+        # The loop's scheduling class (imrac.runtime.priority), chosen here: the device has
+        # answered (a simulated one has sent its TICK) and the plan is built (an "imrac" plan
+        # designs its controller first: seconds of computing that must not be real-time).
+        # A real device's periods are the hardware's: the loop is real-time where the system
+        # allows it (root or CAP_SYS_NICE).  A simulated device's loop runs on its own time,
+        # exact whatever the wall does, and stays ordinary: real-time, its 50-65 % of a core
+        # left the browser beside it unscheduled for up to 3.2 s (docs/performance.md, "The
+        # live view's freezes").  The e-stop's watcher (below) raises it when the e-stop comes.
+        if not device.simulated:
+            with contextlib.suppress(OSError):
+                enter_realtime()
 
     def on_sample(s: Any) -> None:
         now = time.perf_counter()
@@ -303,21 +314,9 @@ def _run_session(
         except queue.Full:
             pass  # the browser is behind: drop, never block the loop
 
-    # The loop's scheduling class (imrac.runtime.priority), chosen once the plan is built
-    # (an "imrac" plan designs its controller: seconds of computing that must not be
-    # real-time) and the device is open.  A real device's periods are the hardware's: the
-    # loop is real-time where the system allows it (root or CAP_SYS_NICE).  A simulated
-    # device's loop runs on its own time, exact whatever the wall does, and stays ordinary:
-    # real-time, its 50-65 % of a core left the browser beside it unscheduled for up to 3.2 s
-    # (docs/performance.md, "The live view's freezes").  Its e-stop raises it at once.
-    if device.simulated:
-        lane: Any = realtime_when(estop)
-    else:
-        lane = contextlib.nullcontext()
-        with contextlib.suppress(OSError):
-            enter_realtime()
     try:
-        with lane:
+        # Real-time within 2 ms of an e-stop, whatever the loop's class; back after the run.
+        with realtime_when(estop):
             rep = run_realtime(
                 device, Pausable(plan["controller"], paused), plan["reference"],
                 # A simulated device runs on its own time, paced to the wall clock for the live
