@@ -10,7 +10,9 @@ wait until it has run a while, press the e-stop, and read from the page and the 
 
 - *sent*: press to the browser sending the request (Resource Timing ``requestStart``);
 - *server*: press to the server taking it (its ``requested_epoch``);
-- *zero duty*: press to the loop's first zero command (``acted_epoch``).
+- *zero duty*: press to the loop's first zero command (``acted_epoch``);
+- *loop*: the server taking it to that command (the session's own part: its flag, and for a
+  loop on a simulated device the watcher that raises it to real time).
 
 The press is the page's own figure (``estopClickEpoch``: since 1bcfccd the input event's time,
 before it the handler's, a few ms later).  Two conditions: the session alone, and with a
@@ -120,6 +122,9 @@ def _press(page: Any, design: bool, seed: int) -> dict[str, float]:
         assert page.evaluate(DESIGN % seed) == 202
         page.wait_for_timeout(4000)  # the design under way (its process started)
     page.wait_for_timeout(1500)
+    # Resource Timing keeps 250 entries: a page that ran many sessions has filled it, and the
+    # press's request would not be listed.
+    page.evaluate("performance.clearResourceTimings()")
     page.click("#estop")
     page.wait_for_function("() => window.imracLive.estop && window.imracLive.estop.acted_epoch"
                            " && window.imracLive.estopResponse", timeout=30_000)  # fmt: skip
@@ -129,6 +134,9 @@ def _press(page: Any, design: bool, seed: int) -> dict[str, float]:
         "sent": float(page.evaluate(SENT)) - pressed,
         "server": float(live["estopResponse"]["requested_epoch"]) - pressed,
         "zero duty": float(live["estop"]["acted_epoch"]) - pressed,
+        # The session's own part: the server's request to the loop's first zero command.
+        "loop": float(live["estop"]["acted_epoch"])
+        - float(live["estopResponse"]["requested_epoch"]),
     }
     page.wait_for_function("() => window.imracLive.state === 'ended'", timeout=120_000)
     page.wait_for_timeout(500)
@@ -194,7 +202,7 @@ def main() -> int:
     rows = []
     for (i, c), presses in got.items():
         row: dict[str, Any] = {"tree": labels[i], "condition": c, "presses": len(presses)}
-        for leg in ("sent", "server", "zero duty"):
+        for leg in ("sent", "server", "zero duty", "loop"):
             xs = [p[leg] * 1e3 for p in presses]
             row[f"{leg} median ms"] = round(statistics.median(xs), 1)
             row[f"{leg} max ms"] = round(max(xs), 1)

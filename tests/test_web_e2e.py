@@ -577,8 +577,8 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
         latency = _estop_latency(page)
         _wait_state(page, "ended")
         live = page.evaluate(
-            "(({seqs, dups, gaps, received, session_id}) => ({seqs, dups, gaps, received,"
-            " session_id}))(window.imracLive)"
+            "(({seqs, dups, gaps, received, session_id, renewals, mode}) => ({seqs, dups, gaps,"
+            " received, session_id, renewals, mode}))(window.imracLive)"
         )
         _no_page_errors(page)
     # Per 10 s of wall time: the page's updates, the stream's messages, the samples and the
@@ -595,6 +595,8 @@ def test_live_view_60s_under_load(server: tuple[str, Path], both_cores_busy: Non
     assert live["dups"] == 0 and live["received"] == len(seqs), live["dups"]
     assert seqs == list(range(1, len(seqs) + 1)), "missing or repeated samples"
     assert len(seqs) >= 60 * 20
+    # The 20 s streams were renewed by the page (no reconnection delay), every sample once.
+    assert live["mode"] == "stream" and live["renewals"] >= 3, live["renewals"]
     assert latency[0] <= ESTOP_BUDGET_S, _latency_text("running", latency)
     events, rows = _record(db, int(live["session_id"]))
     t_fault = next(t for t, kind, cause in events if kind == "fault" and "emergency" in cause)
