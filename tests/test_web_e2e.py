@@ -497,7 +497,10 @@ def test_estop_while_starting(server: tuple[str, Path], both_cores_busy: None) -
         # would queue behind.
         _shot(page, "starting-1-before-estop", full_page=False)
         page.click("#estop")
-        was = _state(page)  # the page's view when the press went out: a session, not idle
+        # What the page showed when the press went out: a session starting, not idle.  Its
+        # display, not `imracLive.state`: the server's own "starting" reaches an idle page's
+        # stream up to 0.2 s later (and later under load), a race the press need not win.
+        was = page.evaluate("document.getElementById('session-state').dataset.state")
         _wait_state(page, "ended", STARTUP_TIMEOUT_MS + PROGRESS_TIMEOUT_MS)
         assert page.evaluate("window.imracLive.outcome") == "estop"
         expect(page.locator("#state-label")).to_have_text("Ended: emergency stop")

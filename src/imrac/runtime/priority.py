@@ -14,8 +14,8 @@ core, and under ``SCHED_FIFO`` beside the same load the browser went unscheduled
   system allows it (:func:`enter_realtime`);
 - a loop on a simulated device runs on the device's time, exact whatever the wall clock does,
   and stays under the ordinary scheduler; only its emergency stop must be quick on the wall
-  clock, so :func:`realtime_when` keeps a real-time watcher asleep beside it that puts the loop
-  under ``SCHED_FIFO`` the moment the e-stop is set.
+  clock, so :func:`realtime_when` keeps a real-time watcher beside it, reading the e-stop flag
+  every 2 ms, that puts the loop under ``SCHED_FIFO`` when the flag is set.
 
 The kernel keeps 5 % of each second for ordinary tasks (``kernel.sched_rt_runtime_us``), so a
 real-time loop that never slept would not lock the machine.
@@ -78,8 +78,8 @@ def realtime_when(
     end returns it to the class it had at the start, however it changed in the block.
 
     The watcher reads the flag every ``poll_s`` (an e-stop's :class:`~imrac.runtime.SharedFlag`
-    has nothing to wait on) and does nothing else, so it costs the machine a fraction of a
-    percent of a core.  Being real-time, it runs at once however busy the machine is.  Where
+    has nothing to wait on) and does nothing else: about 2 % of a core at 2 ms (measured in a
+    web session).  Being real-time, it runs at once however busy the machine is.  Where
     the system allows no real-time thread there is nothing to raise the loop to: no watcher
     runs, and the block yields False (True: the watcher is on).
 
