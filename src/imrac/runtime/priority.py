@@ -6,7 +6,7 @@ ordinary scheduler (``SCHED_OTHER``) a lower niceness was one way to ask for tha
 harm: ``imrac serve`` and its loop at nice -10, sharing a session (an autogroup) with
 ``stress-ng --cpu 2`` on a 2-core machine, left the browser on that machine unscheduled for
 0.45-6.5 s at a time.  The real-time class did harm too, measured later with more sessions
-(``benchmarks/bench_live_view.py``): the loop with a simulated exoskeleton costs 50-65 % of a
+(``benchmarks/bench_live_view.py``): the loop with a simulated exoskeleton costs 47-65 % of a
 core, and under ``SCHED_FIFO`` beside the same load the browser went unscheduled for up to
 3.2 s (docs/performance.md, "The live view's freezes").  So:
 

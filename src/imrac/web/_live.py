@@ -285,7 +285,7 @@ def _run_session(
         # designs its controller first: seconds of computing that must not be real-time).
         # A real device's periods are the hardware's: the loop is real-time where the system
         # allows it (root or CAP_SYS_NICE).  A simulated device's loop runs on its own time,
-        # exact whatever the wall does, and stays ordinary: real-time, its 50-65 % of a core
+        # exact whatever the wall does, and stays ordinary: real-time, its 47-65 % of a core
         # left the browser beside it unscheduled for up to 3.2 s (docs/performance.md, "The
         # live view's freezes").  The e-stop's watcher (below) raises it when the e-stop comes.
         if not device.simulated:
