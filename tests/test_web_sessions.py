@@ -6,6 +6,7 @@ ids are 4xx, never 500."""
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import threading
 import time
@@ -96,6 +97,25 @@ def test_an_estop_while_starting_stops_that_session_before_any_motion(app: Any, 
     faults = [ev for ev in evs if ev[1] == "fault"]
     assert faults and faults[0][0] == 0.0 and faults[0][2].startswith("emergency stop")
     assert any(ev[1] == "audit" and "physiotherapist 'physio'" in ev[2] for ev in evs), evs
+
+
+def test_the_record_says_how_the_loop_was_scheduled(app: Any, db: str) -> None:
+    """The loop on the virtual (simulated) exoskeleton runs under the ordinary scheduler; as
+    root an e-stop would have raised it to real time.  The session's report keeps both: a
+    system that allows no real-time thread is not a silent difference."""
+    _application, c = app
+    h = login(c, "physio", "physio-secret")
+    r = c.post("/api/sessions", json={"patient_id": 1, "duration_s": 0.3}, headers=h)
+    assert r.status_code == 201, r.text
+    sid = r.json()["session_id"]
+    wait_end(c)
+    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    try:
+        (report,) = con.execute("SELECT report FROM sessions WHERE id = ?", (sid,)).fetchone()
+    finally:
+        con.close()
+    allowed = os.geteuid() == 0  # root: the watcher may be real-time
+    assert json.loads(report)["scheduling"] == {"loop": "ordinary", "realtime_on_estop": allowed}
 
 
 def test_a_patient_controls_only_their_own_session(app: Any) -> None:

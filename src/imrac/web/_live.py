@@ -277,6 +277,9 @@ def _run_session(
     # the latest period), and every faulted period is sent.
     last = [-1.0]
     t0 = [float("nan")]  # the loop's t = 0 on the monotonic clock (perf_counter: the same here)
+    # How the loop was scheduled, kept in the session's report (not a silent fallback): its
+    # class, and whether an e-stop would have raised it to real time.
+    scheduling: dict[str, Any] = {"loop": "ordinary", "realtime_on_estop": False}
 
     def on_start(t: float) -> None:
         t0[0] = t
@@ -291,6 +294,7 @@ def _run_session(
         if not device.simulated:
             with contextlib.suppress(OSError):
                 enter_realtime()
+                scheduling["loop"] = "real-time"
 
     def on_sample(s: Any) -> None:
         now = time.perf_counter()
@@ -316,7 +320,8 @@ def _run_session(
 
     try:
         # Real-time within 2 ms of an e-stop, whatever the loop's class; back after the run.
-        with realtime_when(estop):
+        with realtime_when(estop) as watched:
+            scheduling["realtime_on_estop"] = watched
             rep = run_realtime(
                 device, Pausable(plan["controller"], paused), plan["reference"],
                 # A simulated device runs on its own time, paced to the wall clock for the live
@@ -325,7 +330,7 @@ def _run_session(
                 LoopConfig(rate_hz=settings["rate_hz"], pace=1.0), recorder=recorder,
                 stop=stop, estop=estop, on_sample=on_sample, on_start=on_start,
             )  # fmt: skip
-        out = rep.to_dict()
+        out = {**rep.to_dict(), "scheduling": scheduling}
         summary = recorder.close(rep.final_state, out)
         faults = out["faults"]
         if summary.error is not None and not any(
