@@ -154,6 +154,32 @@ def _export(rev: str, into: Path) -> Path:
     return into / "src"
 
 
+def _trees(src: list[str], baseline: str | None, tmp: Path) -> tuple[list[Path], list[str]]:
+    """The source trees to compare (``baseline``'s exported first; none given: this checkout's)
+    and their labels."""
+    trees = [Path(s).resolve() for s in src]
+    if baseline:
+        trees.insert(0, _export(baseline, tmp / "baseline"))
+    if not trees:
+        trees = [ROOT / "src"]
+    labels = [baseline if baseline and i == 0 else str(t) for i, t in enumerate(trees)]
+    return trees, labels
+
+
+def _browser_under_load(stack: contextlib.ExitStack, stress: str, seconds: int) -> Any:
+    """``stress-ng --cpu 2`` for at most ``seconds`` and a headless Debian Chromium, both ended
+    with ``stack``."""
+    from playwright.sync_api import sync_playwright
+
+    load = subprocess.Popen([stress, "--cpu", "2", "--timeout", str(seconds), "--quiet"])
+    stack.callback(load.wait, 30)
+    stack.callback(load.terminate)
+    pw = stack.enter_context(sync_playwright())
+    browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
+    stack.callback(browser.close)
+    return browser
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--src", action="append", default=[])
@@ -165,29 +191,16 @@ def main() -> int:
     stress = shutil.which("stress-ng")
     if stress is None:
         raise SystemExit("needs stress-ng (scripts/test installs it)")
-    from playwright.sync_api import sync_playwright
 
     conditions = ["alone"] if args.no_design else ["alone", "design beside"]
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
-        trees = [Path(s).resolve() for s in args.src]
-        if args.baseline:
-            trees.insert(0, _export(args.baseline, Path(tmp) / "baseline"))
-        if not trees:
-            trees = [ROOT / "src"]
-        labels = [f"{args.baseline}" if args.baseline and i == 0 else str(t)
-                  for i, t in enumerate(trees)]  # fmt: skip
+        trees, labels = _trees(args.src, args.baseline, Path(tmp))
         urls = []
         for i, t in enumerate(trees):
             work = Path(tmp) / f"tree{i}"
             work.mkdir()
             urls.append(stack.enter_context(_served(t, work)))
-        load = subprocess.Popen([stress, "--cpu", "2", "--timeout", "3600", "--quiet"])
-        stack.callback(load.wait, 30)
-        stack.callback(load.terminate)
-        pw = stack.enter_context(sync_playwright())
-        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                     args=["--no-sandbox"])  # fmt: skip
-        stack.callback(browser.close)
+        browser = _browser_under_load(stack, stress, 3600)
         pages = [_page(browser, u) for u in urls]
         got: dict[tuple[int, str], list[dict[str, float]]] = {}
         # The condition outermost: a design outlasts the press it was started for, and the

@@ -43,7 +43,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench_estop import CHROMIUM, ROOT, _export, _page, _served
+from bench_estop import _browser_under_load, _page, _served, _trees
 
 VARIANTS = ("as-is", "pin0", "pin1", "other")
 GAP_S = 0.150  # a frame or message gap reported with its threads' waits
@@ -305,26 +305,12 @@ def main() -> int:
         raise SystemExit("needs stress-ng (scripts/test installs it)")
     if args.perf is not None and shutil.which("perf") is None:
         raise SystemExit("--perf needs perf (linux-perf)")
-    from playwright.sync_api import sync_playwright
-
     results: dict[str, list[dict[str, Any]]] = {}
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
-        trees = [Path(s).resolve() for s in args.src]
-        if args.baseline:
-            trees.insert(0, _export(args.baseline, Path(tmp) / "baseline"))
-        if not trees:
-            trees = [ROOT / "src"]
-        labels = [args.baseline if args.baseline and i == 0 else str(t)
-                  for i, t in enumerate(trees)]  # fmt: skip
+        trees, labels = _trees(args.src, args.baseline, Path(tmp))
         if args.perf is not None:
             args.perf.mkdir(parents=True, exist_ok=True)
-        load = subprocess.Popen([stress, "--cpu", "2", "--timeout", "7200", "--quiet"])
-        stack.callback(load.wait, 30)
-        stack.callback(load.terminate)
-        pw = stack.enter_context(sync_playwright())
-        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                     args=["--no-sandbox"])  # fmt: skip
-        stack.callback(browser.close)
+        browser = _browser_under_load(stack, stress, 7200)
         variants = args.variant or ["as-is"]
         runs = [(t, lab, v) for t, lab in zip(trees, labels, strict=True) for v in variants]
         for r in range(args.sessions):
